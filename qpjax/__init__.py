@@ -1,0 +1,31 @@
+"""qpjax: batched, jit-compiled, differentiable mixed-priority QP control.
+
+The functional core is :func:`solve_hierarchy` over :class:`LeastSquares`,
+:class:`Linear`, :class:`Inequality` and :class:`Equality` terms.
+"""
+
+from qpjax._xla import ensure_cpu_flags as _ensure_cpu_flags
+
+_ensure_cpu_flags()  # before jax initialises its backends
+
+from qpjax.hierarchy import HierarchySolution, level_costs, levels_by_priority, solve_hierarchy  # noqa: E402
+from qpjax.options import SolverOptions  # noqa: E402
+from qpjax.priority import Priority, TaskWeight  # noqa: E402
+from qpjax.status import Status  # noqa: E402
+from qpjax.terms import Equality, Inequality, LeastSquares, Linear  # noqa: E402
+
+__all__ = [
+    "Equality",
+    "HierarchySolution",
+    "Inequality",
+    "LeastSquares",
+    "Linear",
+    "Priority",
+    "SolverOptions",
+    "Status",
+    "TaskWeight",
+    "level_costs",
+    "levels_by_priority",
+    "solve_hierarchy",
+]
+__version__ = "0.1.0"

@@ -1,0 +1,330 @@
+"""The mixed-priority hierarchy: levels of weighted tasks, solved in order.
+
+Level ``k`` (0 is the highest) solves
+
+    x*_k = argmin_x  Σ_{i ∈ k} ‖A_i x − b_i‖²_{W_i}  (+ cᵀx on the lowest level)
+                      + ε Σ_{j : H_jj < ε} x_j²
+           s.t.      G x ≤ h,  C x = d                      (global: every level)
+                     G_k x ≤ h_k,  C_k x = d_k              (level k only)
+                     A_j x = A_j x*_{k−1}   for every least-squares term j above k
+
+and the answer is ``x*`` of the last level solved. The loop over levels is a
+Python loop over static structure: it unrolls into one jitted function.
+
+Freezing (``SolverOptions.method``):
+
+* ``"nullspace"``: stack ``F = [C; A_j (j above k); C_k]``, take ``x = x_b + N z``
+  with ``x_b = x*_{k−1} + F⁺ r`` (``r`` the equality residual) and ``N`` an
+  orthonormal null-space basis of ``F`` (:mod:`qpjax.nullspace`); the level QP
+  is then in ``z`` with inequalities only. Redundant rows cost nothing and
+  the frozen values hold to the rank tolerance.
+* ``"band"``: ``|A_j x − A_j x*_{k−1}| ≤ band`` as inequalities; equalities go to
+  the solver as they are.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from qpjax import nullspace
+from qpjax.options import ResolvedOptions, SolverOptions
+from qpjax.qp import QPSolution, kkt_residual, solve_qp
+from qpjax.status import Status
+from qpjax.terms import Equality, Inequality, LeastSquares, Linear
+
+
+class HierarchySolution(NamedTuple):
+    """Result of :func:`solve_hierarchy` (leading batch axes under ``vmap``).
+
+    Attributes:
+        x: ``(n,)`` solution of the last level solved, or the fallback.
+        status: ``int32`` :class:`qpjax.Status`.
+        levels_solved: ``int32``, consecutive levels solved from the top.
+        level_solved: ``(L,) bool``, each level on its own (a level below a failed
+            one is computed from the last good solution).
+        converged: ``(L,) bool``, each level's KKT residual below the status tolerance.
+        residual: ``(L,)`` each level's relative KKT residual.
+        level_x: ``(L, n)`` each level's solution (zeros where not finite).
+    """
+
+    x: jax.Array
+    status: jax.Array
+    levels_solved: jax.Array
+    level_solved: jax.Array
+    converged: jax.Array
+    residual: jax.Array
+    level_x: jax.Array
+
+
+class _Level(NamedTuple):
+    costs: tuple
+    linear: tuple
+    inequalities: tuple
+    equalities: tuple
+
+
+_TERMS = (LeastSquares, Linear, Inequality, Equality)
+
+
+def _split_level(level, index) -> _Level:
+    terms = (level,) if isinstance(level, _TERMS) else tuple(level)
+    for t in terms:
+        if not isinstance(t, _TERMS):
+            raise TypeError(
+                f"level {index}: expected LeastSquares, Linear, Inequality or Equality, "
+                f"got {type(t).__name__}")
+    pick = lambda cls: tuple(t for t in terms if isinstance(t, cls))
+    return _Level(pick(LeastSquares), pick(Linear), pick(Inequality), pick(Equality))
+
+
+def _concrete(v):
+    try:
+        return np.asarray(v)
+    except Exception:  # a tracer: checked at run time instead
+        return None
+
+
+def _check(levels: list[_Level], inequalities, equalities):
+    ns = set()
+    for k, lv in enumerate(levels):
+        if lv.linear and k != len(levels) - 1:
+            raise ValueError(
+                f"level {k}: a Linear cost term is allowed on the lowest level only "
+                f"(level {len(levels) - 1}); a level is frozen for the levels below through "
+                "A x = A x*, which a linear term does not have. Use a LeastSquares term.")
+        for t in lv.costs:
+            m, n = jnp.shape(t.A)
+            ns.add(n)
+            if jnp.shape(t.b) != (m,):
+                raise ValueError(f"level {k}: LeastSquares b has shape {jnp.shape(t.b)}, "
+                                 f"A has {m} rows: expected ({m},)")
+            wshape = jnp.shape(t.weight)
+            if wshape not in ((), (m,)):
+                raise ValueError(f"level {k}: weight has shape {wshape}; expected () or ({m},)")
+            w = _concrete(t.weight)
+            if w is not None and np.any(w < 0):
+                raise ValueError(f"level {k}: negative weight {w}; weights must be >= 0")
+        for t in lv.linear:
+            ns.add(jnp.shape(t.c)[0])
+    for where, ineqs, eqs in [("global", inequalities, equalities)] + [
+            (f"level {k}", lv.inequalities, lv.equalities) for k, lv in enumerate(levels)]:
+        for t in ineqs:
+            p, n = jnp.shape(t.G)
+            ns.add(n)
+            if jnp.shape(t.h) != (p,):
+                raise ValueError(f"{where}: Inequality h has shape {jnp.shape(t.h)}; expected ({p},)")
+        for t in eqs:
+            m, n = jnp.shape(t.C)
+            ns.add(n)
+            if jnp.shape(t.d) != (m,):
+                raise ValueError(f"{where}: Equality d has shape {jnp.shape(t.d)}; expected ({m},)")
+    if len(ns) != 1:
+        raise ValueError(f"terms disagree on the number of variables n: {sorted(ns)}"
+                         if ns else "the hierarchy has no terms")
+    return ns.pop()
+
+
+def _finite(*arrays):
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in arrays])) if arrays else jnp.bool_(True)
+
+
+def _clean(a):
+    """Non-finite entries to 0, so that no NaN reaches the solver (or its gradients)."""
+    return jnp.where(jnp.isfinite(a), a, 0.0)
+
+
+def _stack(rows, n, dtype):
+    return jnp.concatenate(rows, axis=0) if rows else jnp.zeros((0, n), dtype)
+
+
+def _cat(vs, dtype):
+    return jnp.concatenate(vs) if vs else jnp.zeros((0,), dtype)
+
+
+def _regularize(Q, eps):
+    """Add ``ε`` to the diagonal entries of ``Q`` below ``ε`` only."""
+    diag = jnp.diagonal(Q)
+    return Q + jnp.diag(jnp.where(diag < eps, eps, 0.0).astype(Q.dtype))
+
+
+def _cost_matrices(lv: _Level, n, dtype):
+    """``H = 2 Σ Aᵀ W A``, ``g = −2 Σ Aᵀ W b + Σ c``, and the terms' validity."""
+    H = jnp.zeros((n, n), dtype)
+    g = jnp.zeros((n,), dtype)
+    valid = jnp.bool_(True)
+    for t in lv.costs:
+        m = t.A.shape[0]
+        w = jnp.broadcast_to(t.weight, (m,))
+        valid &= jnp.all(w >= 0)
+        w = jnp.maximum(w, 0.0)
+        H = H + 2.0 * (t.A.T * w) @ t.A
+        g = g - 2.0 * t.A.T @ (w * t.b)
+    for t in lv.linear:
+        g = g + t.c
+    return H, g, valid
+
+
+def _solve_level_nullspace(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype):
+    H, g, valid = _cost_matrices(lv, n, dtype)
+    F = _stack([e.C for e in glob_eq] + list(frozen) + [e.C for e in lv.equalities], n, dtype)
+    rhs = _cat([e.d - e.C @ x_prev for e in glob_eq]
+               + [jnp.zeros(A.shape[0], dtype) for A in frozen]
+               + [e.d - e.C @ x_prev for e in lv.equalities], dtype)
+    if F.shape[0] == 0:
+        x_base, N, eq_res = x_prev, jnp.eye(n, dtype=dtype), jnp.zeros((), dtype)
+    else:
+        pinv, N = nullspace.decompose(F, opts.rank_tolerance)
+        delta = pinv @ rhs
+        x_base = x_prev + delta
+        eq_res = jnp.max(jnp.abs(F @ delta - rhs)) / (1.0 + jnp.max(jnp.abs(rhs)))
+    Q = _regularize(N.T @ H @ N, opts.regularization)
+    q = N.T @ (H @ x_base + g)
+    ineq = list(glob_ineq) + list(lv.inequalities)
+    G_x = _stack([t.G for t in ineq], n, dtype)
+    h_x = _cat([t.h for t in ineq], dtype)
+    G = G_x @ N
+    h = h_x - G_x @ x_base
+    C, d = jnp.zeros((0, n), dtype), jnp.zeros((0,), dtype)
+    sol = solve_qp(Q, q, G, h, C, d, iterations=opts.iterations, tolerance=opts.tolerance,
+                   kappa=opts.gradient_kappa)
+    x = x_base + N @ sol.x
+    residual = jnp.maximum(kkt_residual(Q, q, G, h, C, d, sol), eq_res)
+    return x, residual, valid
+
+
+def _solve_level_band(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype):
+    H, g, valid = _cost_matrices(lv, n, dtype)
+    Q = _regularize(H, opts.regularization)
+    ineq = list(glob_ineq) + list(lv.inequalities)
+    A_up = _stack(list(frozen), n, dtype)
+    target = A_up @ x_prev
+    band = jnp.full(target.shape, opts.band, dtype)
+    G = _stack([t.G for t in ineq] + [A_up, -A_up], n, dtype)
+    h = _cat([t.h for t in ineq] + [target + band, band - target], dtype)
+    eq = list(glob_eq) + list(lv.equalities)
+    C = _stack([e.C for e in eq], n, dtype)
+    d = _cat([e.d for e in eq], dtype)
+    sol = solve_qp(Q, g, G, h, C, d, iterations=opts.iterations, tolerance=opts.tolerance,
+                   kappa=opts.gradient_kappa)
+    residual = kkt_residual(Q, g, G, h, C, d, sol)
+    return sol.x, residual, valid
+
+
+def _cleaned_terms(terms):
+    return tuple(type(t)(*[_clean(a) for a in t]) for t in terms)
+
+
+def solve_hierarchy(
+    levels: Sequence,
+    inequalities: Sequence[Inequality] = (),
+    equalities: Sequence[Equality] = (),
+    options: SolverOptions = SolverOptions(),
+    fallback: jax.Array | None = None,
+) -> HierarchySolution:
+    """Solve a strict hierarchy of weighted least-squares levels.
+
+    Args:
+        levels: highest priority first; each level a term or a sequence of terms:
+            :class:`LeastSquares` and :class:`Linear` (lowest level only) costs,
+            and :class:`Inequality` / :class:`Equality` constraints that hold on
+            that level only.
+        inequalities, equalities: constraints that hold on every level.
+        options: static :class:`SolverOptions`.
+        fallback: ``(n,)`` command returned with :attr:`Status.NO_SOLUTION`
+            (default zeros).
+
+    Returns:
+        :class:`HierarchySolution`. Never NaN: a level whose inputs are not
+        finite, whose weights are negative, or whose QP did not reach the status
+        tolerance is not solved.
+
+    Every array may carry batch axes through ``jax.vmap``; the structure (number
+    of levels, term types, shapes) is static, every value is traced.
+    """
+    if isinstance(levels, _TERMS):
+        levels = [levels]
+    split = [_split_level(lv, k) for k, lv in enumerate(levels)]
+    if not split:
+        raise ValueError("solve_hierarchy needs at least one level")
+    inequalities, equalities = tuple(inequalities), tuple(equalities)
+    for t in inequalities + equalities:
+        if not isinstance(t, (Inequality, Equality)):
+            raise TypeError(f"global constraints must be Inequality or Equality, got {type(t).__name__}")
+    n = _check(split, inequalities, equalities)
+    arrays = [a for lv in split for t in lv.costs + lv.linear + lv.inequalities + lv.equalities
+              for a in t] + [a for t in inequalities + equalities for a in t]
+    dtype = jnp.result_type(*arrays, jnp.float32)
+    if not jnp.issubdtype(dtype, jnp.floating):
+        dtype = jnp.float32
+    opts = options.resolved(dtype)
+    cast = lambda terms: tuple(type(t)(*[jnp.asarray(a, dtype) for a in t]) for t in terms)
+
+    glob_ineq, glob_eq = cast(inequalities), cast(equalities)
+    glob_ok = _finite(*[a for t in glob_ineq + glob_eq for a in t])
+    glob_ineq, glob_eq = _cleaned_terms(glob_ineq), _cleaned_terms(glob_eq)
+    solve_level = _solve_level_nullspace if opts.method == "nullspace" else _solve_level_band
+
+    fallback = jnp.zeros((n,), dtype) if fallback is None else _clean(jnp.asarray(fallback, dtype))
+    x_prev = jnp.zeros((n,), dtype)
+    frozen: list[jax.Array] = []
+    level_x, solved, converged, residuals = [], [], [], []
+    for lv in split:
+        lv = _Level(*(cast(group) for group in lv))
+        level_ok = glob_ok & _finite(*[a for grp in lv for t in grp for a in t])
+        lv = _Level(*(_cleaned_terms(group) for group in lv))
+        x, residual, valid = solve_level(opts, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype)
+        conv = residual <= opts.status_tolerance
+        ok = level_ok & valid & conv & jnp.all(jnp.isfinite(x))
+        x = jnp.where(ok, x, x_prev)
+        x = jnp.where(jnp.isfinite(x), x, 0.0)
+        level_x.append(x)
+        solved.append(ok)
+        converged.append(conv & jnp.isfinite(residual))
+        residuals.append(jnp.where(jnp.isfinite(residual), residual, jnp.inf))
+        x_prev = x
+        frozen.extend(t.A for t in lv.costs)
+
+    solved = jnp.stack(solved)
+    levels_solved = jnp.sum(jnp.cumprod(solved.astype(jnp.int32))).astype(jnp.int32)
+    x_out = fallback
+    for k, xk in enumerate(level_x):
+        x_out = jnp.where(levels_solved > k, xk, x_out)
+    status = jnp.where(levels_solved == len(split), Status.SOLUTION_FOUND,
+                       jnp.where(levels_solved > 0, Status.PARTIAL_SOLUTION_FOUND,
+                                 Status.NO_SOLUTION)).astype(jnp.int32)
+    return HierarchySolution(x_out, status, levels_solved, solved, jnp.stack(converged),
+                             jnp.stack(residuals), jnp.stack(level_x))
+
+
+def level_costs(levels: Sequence, x: jax.Array) -> jax.Array:
+    """``(L,)`` each level's cost ``Σ ‖A x − b‖²_W + cᵀx`` at ``x`` (no regularization)."""
+    if isinstance(levels, _TERMS):
+        levels = [levels]
+    out = []
+    for k, lv in enumerate(levels):
+        lv = _split_level(lv, k)
+        c = jnp.zeros((), jnp.result_type(x))
+        for t in lv.costs:
+            r = t.A @ x - t.b
+            c = c + jnp.sum(jnp.broadcast_to(t.weight, r.shape) * r**2)
+        for t in lv.linear:
+            c = c + t.c @ x
+        out.append(c)
+    return jnp.stack(out)
+
+
+def levels_by_priority(prioritized) -> list[list]:
+    """Group ``(priority, term)`` pairs into levels, highest priority (lowest
+    value) first. Gaps are allowed: priorities 0, 1, 10, 50 give four levels.
+    Terms keep their given order within a level."""
+    groups: dict[int, list] = {}
+    for priority, term in prioritized:
+        if isinstance(priority, bool) or not isinstance(priority, (int, np.integer)) or priority < 0:
+            raise ValueError(f"priority must be an int >= 0, got {priority!r}")
+        groups.setdefault(int(priority), []).append(term)
+    return [groups[p] for p in sorted(groups)]

@@ -1,0 +1,104 @@
+"""Solver options: static settings of a hierarchy solve.
+
+:class:`SolverOptions` is a pytree with no leaves, so it can be passed to a
+jitted function as an ordinary argument: changing it recompiles, changing any
+array does not.
+"""
+
+from dataclasses import dataclass, fields
+from typing import Literal
+
+import jax
+import jax.numpy as jnp
+
+Method = Literal["nullspace", "band"]
+
+
+@jax.tree_util.register_static
+@dataclass(frozen=True)
+class SolverOptions:
+    """How :func:`qpjax.solve_hierarchy` solves each level.
+
+    Attributes:
+        method: how a level keeps what the levels above achieved.
+            ``"nullspace"`` (default): ``x = x*_{k-1} + N z`` with ``N`` an
+            orthonormal basis of the null space of every higher least-squares
+            row (and every equality), so the frozen rows never reach the QP
+            solver; exact up to the rank tolerance. ``"band"``: the frozen rows
+            as two-sided inequalities ``|A_j x - A_j x*| <= band``.
+            ``benchmarks/freezing_methods.py`` compares them.
+        iterations: interior-point iterations per level. With
+            ``tolerance=None`` (default) every problem runs exactly this many:
+            fixed cost under ``vmap``, the mode for RL throughput. Otherwise the
+            maximum.
+        tolerance: stop a level's solver when its KKT residual is below this
+            (qpax's own test; it cannot stop below about 1e-6). Under ``vmap``
+            every lane then runs until the slowest converges.
+        regularization: ``ε`` added to the diagonal entries of a level's Hessian
+            that are below it, so that every variable has a cost.
+        status_tolerance: relative residual (stationarity, feasibility,
+            complementarity) under which a level counts as solved. ``None``:
+            1e-6 in float64, 2e-3 in float32.
+        rank_tolerance: singular values of the frozen rows below
+            ``rank_tolerance × σ_max`` count as zero (``"nullspace"``).
+            ``None``: 1e-7 in float64, 1e-3 in float32.
+        band: half-width of the freezing band (``"band"``). ``None``: 1e-6 in
+            float64, 1e-3 in float32.
+        gradient_kappa: complementarity relaxation ``s z = κ`` at which the
+            solver's implicit gradients are taken (qpax's ``target_kappa``).
+            Exact gradients need ``κ → 0``; a larger ``κ`` smooths them near
+            active bounds. ``None``: 1e-8 in float64, 1e-5 in float32.
+        backend: qpax backend, ``"e"`` (explicit predictor-corrector).
+    """
+
+    method: Method = "nullspace"
+    iterations: int = 15
+    tolerance: float | None = None
+    regularization: float = 1e-6
+    status_tolerance: float | None = None
+    rank_tolerance: float | None = None
+    band: float | None = None
+    gradient_kappa: float | None = None
+    backend: str = "e"
+
+    def __post_init__(self):
+        if self.method not in ("nullspace", "band"):
+            raise ValueError(f"method must be 'nullspace' or 'band', got {self.method!r}")
+        if not isinstance(self.iterations, int) or self.iterations < 1:
+            raise ValueError(f"iterations must be a positive int, got {self.iterations!r}")
+        if self.backend != "e":
+            raise ValueError("only qpax's explicit backend 'e' is supported")
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in ("method", "iterations", "backend") or v is None:
+                continue
+            if not v > 0:
+                raise ValueError(f"{f.name} must be > 0, got {v!r}")
+
+    def resolved(self, dtype) -> "ResolvedOptions":
+        single = jnp.finfo(dtype).bits <= 32
+        pick = lambda v, f64, f32: v if v is not None else (f32 if single else f64)
+        return ResolvedOptions(
+            method=self.method,
+            iterations=self.iterations,
+            tolerance=self.tolerance,
+            regularization=self.regularization,
+            status_tolerance=pick(self.status_tolerance, 1e-6, 2e-3),
+            rank_tolerance=pick(self.rank_tolerance, 1e-7, 1e-3),
+            band=pick(self.band, 1e-6, 1e-3),
+            gradient_kappa=pick(self.gradient_kappa, 1e-8, 1e-5),
+        )
+
+
+@dataclass(frozen=True)
+class ResolvedOptions:
+    """:class:`SolverOptions` with every dtype-dependent default filled in."""
+
+    method: Method
+    iterations: int
+    tolerance: float | None
+    regularization: float
+    status_tolerance: float
+    rank_tolerance: float
+    band: float
+    gradient_kappa: float

@@ -1,0 +1,66 @@
+"""The terms of a QP hierarchy: costs and constraints, as pytrees.
+
+Every field is an array (traced); the *type* of a term and the shapes of its
+arrays are the static structure of a hierarchy.
+
+Shapes: ``x`` has ``n`` entries; a term has ``m`` rows.
+"""
+
+from typing import NamedTuple, Union
+
+import jax
+
+
+class LeastSquares(NamedTuple):
+    """Cost ``Σ_r weight_r (A x − b)_r²``.
+
+    Attributes:
+        A: ``(m, n)`` task Jacobian.
+        b: ``(m,)`` task target.
+        weight: scalar or ``(m,)``, ``≥ 0``.
+    """
+
+    A: jax.Array
+    b: jax.Array
+    weight: jax.Array | float = 1.0
+
+
+class Linear(NamedTuple):
+    """Cost ``cᵀ x``. Allowed on the lowest level only: a level is frozen for the
+    levels below through ``A x = A x*``, which a linear term does not have.
+
+    Attributes:
+        c: ``(n,)``.
+    """
+
+    c: jax.Array
+
+
+class Inequality(NamedTuple):
+    """Constraint ``G x ≤ h``. A disabled row is a row of zeros with a finite
+    ``h ≥ 0``: ``inf`` bounds break the solver's gradients.
+
+    Attributes:
+        G: ``(p, n)``.
+        h: ``(p,)``.
+    """
+
+    G: jax.Array
+    h: jax.Array
+
+
+class Equality(NamedTuple):
+    """Constraint ``C x = d``.
+
+    Attributes:
+        C: ``(q, n)``.
+        d: ``(q,)``.
+    """
+
+    C: jax.Array
+    d: jax.Array
+
+
+Cost = Union[LeastSquares, Linear]
+Constraint = Union[Inequality, Equality]
+Term = Union[LeastSquares, Linear, Inequality, Equality]

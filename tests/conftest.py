@@ -1,0 +1,4 @@
+import qpjax  # noqa: F401  (sets XLA flags before jax starts)
+import jax
+
+jax.config.update("jax_enable_x64", True)

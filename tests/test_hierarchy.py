@@ -1,0 +1,291 @@
+"""solve_hierarchy against a float64 Clarabel reference that freezes each level
+with explicit equalities (tests/reference.py)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import qpjax
+from tests.random_hierarchy import STRUCTURES, random_hierarchy
+from tests.reference import reference_hierarchy
+
+OPTIONS = {
+    "nullspace": qpjax.SolverOptions(method="nullspace", iterations=25),
+    "band": qpjax.SolverOptions(method="band", iterations=25),
+}
+_solvers = {}
+
+
+def solver(method):
+    if method not in _solvers:
+        opts = OPTIONS[method]
+        _solvers[method] = jax.jit(lambda lv, iq, eq: qpjax.solve_hierarchy(lv, iq, eq, options=opts))
+    return _solvers[method]
+
+
+# (dtype, method) -> (relative cost tolerance, strictness tolerance, feasibility tolerance)
+TOL = {
+    (np.float64, "nullspace"): (1e-5, 1e-6, 1e-7),
+    (np.float32, "nullspace"): (3e-2, 2e-3, 1e-3),
+    (np.float64, "band"): (1e-4, 3e-6, 1e-7),
+}
+
+
+def _f64(tree):
+    return jax.tree.map(lambda a: np.asarray(a, np.float64), tree)
+
+
+@pytest.mark.parametrize("dtype,method", list(TOL))
+@settings(max_examples=12, deadline=None)
+@given(structure=st.integers(0, len(STRUCTURES) - 1), seed=st.integers(0, 10**6))
+def test_random_hierarchy_matches_reference(dtype, method, structure, seed):
+    levels, ineq, eq = random_hierarchy(structure, seed, dtype)
+    sol = solver(method)(levels, ineq, eq)
+    levels64, ineq64, eq64 = _f64((levels, ineq, eq))
+    xs_ref, ok_ref = reference_hierarchy(levels64, ineq64, eq64)
+    assert all(ok_ref)
+    cost_tol, strict_tol, feas_tol = TOL[(dtype, method)]
+    assert int(sol.status) == qpjax.Status.SOLUTION_FOUND, sol.residual
+    x = np.asarray(sol.x, np.float64)
+    cost = np.asarray(qpjax.level_costs(levels64, x))
+    cost_ref = np.asarray(qpjax.level_costs(levels64, xs_ref[-1]))
+    np.testing.assert_allclose(cost, cost_ref, rtol=cost_tol, atol=cost_tol)
+    # hard constraints hold
+    for t in ineq64:
+        assert np.max(t.G @ x - t.h) <= feas_tol * (1 + np.max(np.abs(t.h)))
+    for t in eq64:
+        assert np.max(np.abs(t.C @ x - t.d)) <= 10 * feas_tol * (1 + np.max(np.abs(t.d)))
+    # strictness: what level k achieved, no lower level changes
+    level_x = np.asarray(sol.level_x, np.float64)
+    for k, lv in enumerate(levels64[:-1]):
+        for t in lv:
+            scale = 1 + np.max(np.abs(t.A @ level_x[k]))
+            assert np.max(np.abs(t.A @ x - t.A @ level_x[k])) <= strict_tol * scale
+
+
+def test_float32_nullspace_never_nan():
+    """The float32 robustness that the freezing-method comparison measures, in short."""
+    f = solver("nullspace")
+    for structure in range(len(STRUCTURES)):
+        for seed in range(5):
+            sol = f(*random_hierarchy(structure, seed, np.float32))
+            assert np.all(np.isfinite(np.asarray(sol.x)))
+            assert int(sol.status) == qpjax.Status.SOLUTION_FOUND
+
+
+# --- status ---------------------------------------------------------------------------
+
+def _box(n, lo, hi, dtype=np.float64):
+    return qpjax.Inequality(np.vstack([np.eye(n), -np.eye(n)]).astype(dtype),
+                            np.concatenate([np.full(n, hi), -np.full(n, lo)]).astype(dtype))
+
+
+@pytest.mark.parametrize("method", ["nullspace", "band"])
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 10**6), gap=st.floats(0.1, 5.0))
+def test_infeasible_global_constraints_give_no_solution(method, seed, gap):
+    rng = np.random.default_rng(seed)
+    n = 4
+    levels = [[qpjax.LeastSquares(rng.normal(size=(3, n)), rng.normal(size=3))],
+              [qpjax.LeastSquares(np.eye(n), np.zeros(n))]]
+    ineq = [_box(n, gap, -gap)]  # lower bound above upper bound
+    fallback = rng.normal(size=n)
+    sol = jax.jit(lambda lv, iq, fb: qpjax.solve_hierarchy(lv, iq, options=OPTIONS[method], fallback=fb))(
+        levels, ineq, fallback)
+    assert int(sol.status) == qpjax.Status.NO_SOLUTION
+    assert int(sol.levels_solved) == 0
+    np.testing.assert_allclose(sol.x, fallback)
+
+
+@pytest.mark.parametrize("method", ["nullspace", "band"])
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 10**6))
+def test_level_local_constraint_makes_level_2_infeasible(method, seed):
+    rng = np.random.default_rng(seed)
+    n = 4
+    J0, J1 = rng.normal(size=(1, n)), rng.normal(size=(2, n))
+    t0 = qpjax.LeastSquares(J0, rng.normal(size=1))
+    t1 = qpjax.LeastSquares(J1, rng.normal(size=2))
+    t2 = qpjax.LeastSquares(np.eye(n), rng.normal(size=n))
+    # level 2 alone: x_0 >= 1 and x_0 <= -1
+    bad = qpjax.Inequality(np.array([[1.0, 0, 0, 0], [-1.0, 0, 0, 0]]), np.array([-1.0, -1.0]))
+    box = _box(n, -3.0, 3.0)
+    f = jax.jit(lambda lv, iq: qpjax.solve_hierarchy(lv, iq, options=OPTIONS[method]))
+    sol = f([[t0], [t1], [t2, bad]], [box])
+    ref_xs, ref_ok = reference_hierarchy([[t0], [t1], [t2, bad]], [box])
+    assert ref_ok == [True, True, False]
+    assert int(sol.status) == qpjax.Status.PARTIAL_SOLUTION_FOUND
+    assert int(sol.levels_solved) == 2
+    np.testing.assert_allclose(sol.x, sol.level_x[1])
+    # the level-1 solution is the reference's level-1 optimum (same frozen values)
+    for t in (t0, t1):
+        np.testing.assert_allclose(t.A @ np.asarray(sol.x), t.A @ ref_xs[1], atol=1e-5)
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("where", ["level0", "level1", "constraint"])
+def test_nan_target_never_gives_nan(dtype, where):
+    rng = np.random.default_rng(1)
+    n = 5
+    b0, b1, h = rng.normal(size=3), rng.normal(size=n), np.ones(2 * n)
+    {"level0": b0, "level1": b1, "constraint": h}[where][0] = np.nan
+    levels = [[qpjax.LeastSquares(rng.normal(size=(3, n)).astype(dtype), b0.astype(dtype))],
+              [qpjax.LeastSquares(np.eye(n, dtype=dtype), b1.astype(dtype))]]
+    ineq = [qpjax.Inequality(np.vstack([np.eye(n), -np.eye(n)]).astype(dtype), h.astype(dtype))]
+    sol = solver("nullspace")(levels, ineq, [])
+    assert np.all(np.isfinite(np.asarray(sol.x)))
+    assert int(sol.status) != qpjax.Status.SOLUTION_FOUND
+    expected = {"level0": 0, "level1": 1, "constraint": 0}[where]
+    assert int(sol.levels_solved) == expected
+    # gradients stay finite too
+    g = jax.grad(lambda lv: jnp.sum(qpjax.solve_hierarchy(lv, ineq, options=OPTIONS["nullspace"]).x))(levels)
+    assert all(np.all(np.isfinite(np.asarray(a))) for a in jax.tree.leaves(g))
+
+
+# --- weights and levels --------------------------------------------------------------
+
+def test_weights_trade_off_within_a_level_and_not_across():
+    rng = np.random.default_rng(3)
+    n = 3
+    A1, b1 = rng.normal(size=(3, n)), rng.normal(size=3)
+    A2, b2 = rng.normal(size=(3, n)), rng.normal(size=3)
+    w1, w2 = 5.0, 0.2
+    f = jax.jit(lambda lv: qpjax.solve_hierarchy(lv, options=qpjax.SolverOptions(regularization=1e-12)))
+    same = f([[qpjax.LeastSquares(A1, b1, w1), qpjax.LeastSquares(A2, b2, w2)]])
+    expected = np.linalg.lstsq(np.vstack([np.sqrt(w1) * A1, np.sqrt(w2) * A2]),
+                               np.concatenate([np.sqrt(w1) * b1, np.sqrt(w2) * b2]), rcond=None)[0]
+    np.testing.assert_allclose(same.x, expected, atol=1e-8)
+    # two levels: lexicographic, whatever the weights
+    lex_ref, _ = reference_hierarchy([[qpjax.LeastSquares(A1, b1)], [qpjax.LeastSquares(A2, b2)]], eps=1e-12)
+    for wa, wb in [(1.0, 1.0), (1e-3, 1e3), (1e3, 1e-3)]:
+        two = f([[qpjax.LeastSquares(A1, b1, wa)], [qpjax.LeastSquares(A2, b2, wb)]])
+        np.testing.assert_allclose(two.x, lex_ref[-1], atol=1e-6)
+        # A1 (3x3, full rank) fixes x entirely: level 1 cannot move it
+        np.testing.assert_allclose(two.x, np.linalg.solve(A1, b1), atol=1e-6)
+
+
+def test_priority_gaps_are_four_ordered_levels():
+    rng = np.random.default_rng(4)
+    n = 4
+    tasks = {p: qpjax.LeastSquares(rng.normal(size=(1, n)), rng.normal(size=1)) for p in (50, 0, 10, 1)}
+    tasks[99] = qpjax.LeastSquares(np.eye(n), np.zeros(n))
+    levels = qpjax.levels_by_priority([(p, t) for p, t in tasks.items()])
+    assert len(levels) == 5
+    assert [lv[0] for lv in levels] == [tasks[p] for p in (0, 1, 10, 50, 99)]
+    sol = jax.jit(qpjax.solve_hierarchy)(levels)
+    ref, ok = reference_hierarchy([[tasks[p]] for p in (0, 1, 10, 50, 99)])
+    assert int(sol.levels_solved) == 5
+    np.testing.assert_allclose(sol.x, ref[-1], atol=1e-6)
+
+
+def test_linear_term_above_lowest_level_is_rejected():
+    n = 2
+    with pytest.raises(ValueError, match="lowest level"):
+        qpjax.solve_hierarchy([[qpjax.Linear(np.ones(n))], [qpjax.LeastSquares(np.eye(n), np.zeros(n))]])
+    # on the lowest level it is allowed and matches the reference
+    levels = [[qpjax.LeastSquares(np.ones((1, n)), np.ones(1))], [qpjax.Linear(np.array([1.0, -1.0]))]]
+    ineq = [_box(n, -1.0, 2.0)]
+    sol = qpjax.solve_hierarchy(levels, ineq, options=OPTIONS["nullspace"])
+    ref, _ = reference_hierarchy(levels, ineq)
+    np.testing.assert_allclose(sol.x, ref[-1], atol=1e-5)
+
+
+def test_bad_input_errors():
+    n = 3
+    with pytest.raises(ValueError, match="negative weight"):
+        qpjax.solve_hierarchy([qpjax.LeastSquares(np.eye(n), np.zeros(n), -1.0)])
+    with pytest.raises(ValueError, match="b has shape"):
+        qpjax.solve_hierarchy([qpjax.LeastSquares(np.eye(n), np.zeros(n + 1))])
+    with pytest.raises(ValueError, match="disagree on the number of variables"):
+        qpjax.solve_hierarchy([qpjax.LeastSquares(np.eye(n), np.zeros(n))],
+                              [qpjax.Inequality(np.eye(n + 1), np.ones(n + 1))])
+    with pytest.raises(TypeError, match="expected LeastSquares"):
+        qpjax.solve_hierarchy([[np.eye(n)]])
+    with pytest.raises(ValueError, match="iterations"):
+        qpjax.SolverOptions(iterations=0)
+
+
+def test_negative_traced_weight_is_not_solved():
+    n = 3
+    f = jax.jit(lambda w: qpjax.solve_hierarchy([qpjax.LeastSquares(np.eye(n), np.ones(n), w)]))
+    assert int(f(1.0).status) == qpjax.Status.SOLUTION_FOUND
+    bad = f(-1.0)
+    assert int(bad.status) == qpjax.Status.NO_SOLUTION and np.all(np.isfinite(bad.x))
+
+
+# --- batching, compilation, gradients ------------------------------------------------
+
+def test_vmap_equals_loop_and_no_recompile():
+    traces = []
+
+    def solve(lv, iq, eq):
+        traces.append(1)
+        return qpjax.solve_hierarchy(lv, iq, eq, options=OPTIONS["nullspace"])
+
+    f = jax.jit(jax.vmap(solve))
+    problems = [random_hierarchy(1, s) for s in range(6)]
+    batch = jax.tree.map(lambda *a: np.stack(a), *problems)
+    sol = f(*batch)
+    single = jax.jit(solve)
+    for i, p in enumerate(problems):
+        s = single(*p)
+        np.testing.assert_allclose(sol.x[i], s.x, atol=1e-9)
+        assert int(sol.status[i]) == int(s.status)
+    n_traces = len(traces)
+    batch2 = jax.tree.map(lambda a: a * 1.1, batch)
+    f(*batch2)
+    single(*problems[1])
+    assert len(traces) == n_traces  # new values: no new trace
+
+
+def _fd_check(fun, args, eps=1e-6, rtol=0.05):
+    """Central finite differences of a scalar fun against jax.grad, for every leaf."""
+    grads = jax.grad(fun)(args)
+    leaves, tree = jax.tree.flatten(args)
+    gleaves = jax.tree.leaves(grads)
+    rng = np.random.default_rng(0)
+    for li, (leaf, g) in enumerate(zip(leaves, gleaves)):
+        leaf = np.asarray(leaf, np.float64)
+        g = np.asarray(g)
+        assert np.all(np.isfinite(g))
+        direction = rng.normal(size=leaf.shape)
+        def at(t):
+            new = list(leaves)
+            new[li] = leaf + t * direction
+            return float(fun(jax.tree.unflatten(tree, new)))
+        fd = (at(eps) - at(-eps)) / (2 * eps)
+        an = float(np.sum(g * direction))
+        assert abs(fd - an) <= rtol * max(abs(fd), 1e-3), (li, fd, an)
+
+
+@pytest.mark.parametrize("method", ["nullspace", "band"])
+def test_gradients_match_finite_differences(method):
+    rng = np.random.default_rng(7)
+    n = 5
+    r = rng.normal(size=n)
+    args = dict(
+        A0=rng.normal(size=(2, n)), b0=rng.normal(size=2), w0=np.array(1.5),
+        A1=rng.normal(size=(3, n)), b1=rng.normal(size=3), w1=rng.uniform(0.5, 2, 3),
+        A2=np.eye(n) + 0.1 * rng.normal(size=(n, n)), b2=rng.normal(size=n),
+        G=np.vstack([np.eye(n), -np.eye(n)]), h=np.full(2 * n, 0.6),
+        C=rng.normal(size=(1, n)), d=np.array([0.1]),
+    )
+    # one bound clearly active, the others clearly inactive (smooth case)
+    args["h"][0] = 0.05
+    args["b2"][0] = 3.0
+    opts = qpjax.SolverOptions(method=method, iterations=30)
+
+    def fun(a):
+        levels = [[qpjax.LeastSquares(a["A0"], a["b0"], a["w0"])],
+                  [qpjax.LeastSquares(a["A1"], a["b1"], a["w1"])],
+                  [qpjax.LeastSquares(a["A2"], a["b2"])]]
+        sol = qpjax.solve_hierarchy(levels, [qpjax.Inequality(a["G"], a["h"])],
+                                    [qpjax.Equality(a["C"], a["d"])], options=opts)
+        return jnp.dot(sol.x, r)
+
+    sol_status = jax.jit(lambda a: fun(a))(args)
+    assert np.isfinite(sol_status)
+    _fd_check(jax.jit(fun), args, rtol=0.05 if method == "nullspace" else 0.1)
