@@ -13,10 +13,10 @@ Python loop over static structure: it unrolls into one jitted function.
 
 Freezing (``SolverOptions.method``):
 
-* ``"nullspace"``: stack ``F = [C; A_j (j above k); C_k]``, take ``x = x_b + N z``
-  with ``x_b = x*_{k−1} + F⁺ r`` (``r`` the equality residual) and ``N`` an
-  orthonormal null-space basis of ``F`` (:mod:`qpjax.nullspace`); the level QP
-  is then in ``z`` with inequalities only. Redundant rows cost nothing and
+* ``"nullspace"``: stack ``F = [C; A_j (j above k); C_k]``, take ``x = x_b + P z``
+  with ``x_b = x*_{k−1} + F⁺ r`` (``r`` the equality residual) and ``P`` the
+  projector onto ``null(F)`` (:mod:`qpjax.nullspace`); the level QP is then in
+  ``z`` with inequalities only. Redundant rows cost nothing and
   the frozen values hold to the rank tolerance.
 * ``"band"``: ``|A_j x − A_j x*_{k−1}| ≤ band`` as inequalities; equalities go to
   the solver as they are.
@@ -146,9 +146,10 @@ def _cat(vs, dtype):
     return jnp.concatenate(vs) if vs else jnp.zeros((0,), dtype)
 
 
-def _regularize(Q, eps):
-    """Add ``ε`` to the diagonal entries of ``Q`` below ``ε`` only."""
+def _regularize(Q, opts: ResolvedOptions):
+    """Add ``ε`` to the diagonal entries of ``Q`` below ``ε`` (the seed's rule)."""
     diag = jnp.diagonal(Q)
+    eps = opts.regularization
     return Q + jnp.diag(jnp.where(diag < eps, eps, 0.0).astype(Q.dtype))
 
 
@@ -170,36 +171,49 @@ def _cost_matrices(lv: _Level, n, dtype):
 
 
 def _solve_level_nullspace(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype):
+    """Level QP in the step ``x = x_b + P z``, ``P`` the projector onto ``null(F)``.
+
+    ``Q = P H P + P E P + μ (I − P)``: the range part of ``z`` is decoupled (no
+    cost term or constraint sees it) and given the curvature ``μ`` of the level's
+    costs so that it stays well-conditioned; it does not move ``x``. ``E`` is the
+    seed's ``ε`` on the small diagonal entries of ``P H P``."""
     H, g, valid = _cost_matrices(lv, n, dtype)
     F = _stack([e.C for e in glob_eq] + list(frozen) + [e.C for e in lv.equalities], n, dtype)
     rhs = _cat([e.d - e.C @ x_prev for e in glob_eq]
                + [jnp.zeros(A.shape[0], dtype) for A in frozen]
                + [e.d - e.C @ x_prev for e in lv.equalities], dtype)
     if F.shape[0] == 0:
-        x_base, N, eq_res = x_prev, jnp.eye(n, dtype=dtype), jnp.zeros((), dtype)
+        x_base, eq_res = x_prev, jnp.zeros((), dtype)
+        Q = _regularize(H, opts)
+        G_map = None
     else:
-        pinv, N = nullspace.decompose(F, opts.rank_tolerance)
+        pinv, P = nullspace.decompose(F, opts.rank_tolerance)
         delta = pinv @ rhs
         x_base = x_prev + delta
         eq_res = jnp.max(jnp.abs(F @ delta - rhs)) / (1.0 + jnp.max(jnp.abs(rhs)))
-    Q = _regularize(N.T @ H @ N, opts.regularization)
-    q = N.T @ (H @ x_base + g)
+        PHP = P @ H @ P
+        E = _regularize(PHP, opts) - PHP
+        mu = 1.0 + jnp.trace(H) / n
+        Q = PHP + P @ E @ P + mu * (jnp.eye(n, dtype=dtype) - P)
+        G_map = P
+    q = H @ x_base + g
+    q = q if G_map is None else P @ q
     ineq = list(glob_ineq) + list(lv.inequalities)
     G_x = _stack([t.G for t in ineq], n, dtype)
     h_x = _cat([t.h for t in ineq], dtype)
-    G = G_x @ N
+    G = G_x if G_map is None else G_x @ P
     h = h_x - G_x @ x_base
     C, d = jnp.zeros((0, n), dtype), jnp.zeros((0,), dtype)
     sol = solve_qp(Q, q, G, h, C, d, iterations=opts.iterations, tolerance=opts.tolerance,
-                   kappa=opts.gradient_kappa)
-    x = x_base + N @ sol.x
+                   kappa=opts.gradient_kappa, proximal=opts.proximal)
+    x = x_base + (sol.x if G_map is None else P @ sol.x)
     residual = jnp.maximum(kkt_residual(Q, q, G, h, C, d, sol), eq_res)
     return x, residual, valid
 
 
 def _solve_level_band(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype):
     H, g, valid = _cost_matrices(lv, n, dtype)
-    Q = _regularize(H, opts.regularization)
+    Q = _regularize(H, opts)
     ineq = list(glob_ineq) + list(lv.inequalities)
     A_up = _stack(list(frozen), n, dtype)
     target = A_up @ x_prev
@@ -210,7 +224,7 @@ def _solve_level_band(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq, x_p
     C = _stack([e.C for e in eq], n, dtype)
     d = _cat([e.d for e in eq], dtype)
     sol = solve_qp(Q, g, G, h, C, d, iterations=opts.iterations, tolerance=opts.tolerance,
-                   kappa=opts.gradient_kappa)
+                   kappa=opts.gradient_kappa, proximal=opts.proximal)
     residual = kkt_residual(Q, g, G, h, C, d, sol)
     return sol.x, residual, valid
 

@@ -1,20 +1,18 @@
-"""Pseudo-inverse and null-space basis of a stack of rows, with exact derivatives.
+"""Pseudo-inverse and null-space projector of a stack of rows, with exact derivatives.
 
-For ``F (r, n)`` of numerical rank ``k``:
+For ``F (r, n)``:
 
 * ``pinv (n, r)``: the Moore-Penrose pseudo-inverse ``F⁺``;
-* ``N (n, n)``: ``n − k`` orthonormal columns spanning ``null(F)``, and ``k``
-  columns of zeros, so its shape is static whatever the rank.
+* ``P (n, n)``: the orthogonal projector onto ``null(F)``, ``P = I − F⁺F``.
 
-They come from one symmetric eigendecomposition ``FᵀF = V diag(λ) Vᵀ``;
-``λ_i ≤ (rtol σ_max)²`` counts as zero. The derivatives of ``eigh`` are
-undefined for repeated eigenvalues, which a null space of dimension ≥ 2 always
-has, so :func:`decompose` carries its own JVP, valid wherever the rank is
-locally constant (with ``P = N Nᵀ = I − F⁺F``):
+Both are basis-free (an orthonormal null-space basis is not unique and jumps
+under perturbation when the null space has dimension ≥ 2), so their shape is
+static and they are smooth wherever the rank is locally constant. They come
+from one symmetric eigendecomposition ``FᵀF = V diag(λ) Vᵀ``, with
+``λ_i ≤ (rtol σ_max)²`` counted as zero. ``eigh``'s own derivatives are
+undefined for repeated eigenvalues, so :func:`decompose` carries its own JVP:
 
     dP   = −F⁺ dF P − (F⁺ dF P)ᵀ
-    dN   = dP N          (the basis moves with the subspace; any rotation
-                          inside it changes nothing downstream)
     dF⁺  = −F⁺ dF F⁺ + F⁺F⁺ᵀ dFᵀ (I − F F⁺) + P dFᵀ F⁺ᵀ F⁺
 """
 
@@ -33,25 +31,23 @@ def _primal(F, rtol):
     N = V * (~in_range)[None, :]
     inv_lam = jnp.where(in_range, 1.0 / jnp.where(in_range, lam, 1.0), 0.0)
     pinv = (V * inv_lam[None, :]) @ (V.T @ F.T)
-    return pinv, N
+    return pinv, N @ N.T
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(1,))
 def decompose(F: jax.Array, rtol: float):
-    """``(F⁺ (n, r), N (n, n))`` of ``F (r, n)``; see the module docstring."""
+    """``(F⁺ (n, r), P (n, n))`` of ``F (r, n)``; see the module docstring."""
     return _primal(F, rtol)
 
 
 @decompose.defjvp
 def _decompose_jvp(rtol, primals, tangents):
     (F,), (dF,) = primals, tangents
-    pinv, N = _primal(F, rtol)
-    P = N @ N.T
+    pinv, P = _primal(F, rtol)
     A = pinv @ dF @ P
     dP = -A - A.T
-    dN = dP @ N
     eye_r = jnp.eye(F.shape[0], dtype=F.dtype)
     dpinv = (-pinv @ dF @ pinv
              + pinv @ pinv.T @ dF.T @ (eye_r - F @ pinv)
              + P @ dF.T @ pinv.T @ pinv)
-    return (pinv, N), (dpinv, dN)
+    return (pinv, P), (dpinv, dP)

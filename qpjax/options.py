@@ -21,8 +21,8 @@ class SolverOptions:
 
     Attributes:
         method: how a level keeps what the levels above achieved.
-            ``"nullspace"`` (default): ``x = x*_{k-1} + N z`` with ``N`` an
-            orthonormal basis of the null space of every higher least-squares
+            ``"nullspace"`` (default): ``x = x*_{k-1} + P z`` with ``P`` the
+            projector onto the null space of every higher least-squares
             row (and every equality), so the frozen rows never reach the QP
             solver; exact up to the rank tolerance. ``"band"``: the frozen rows
             as two-sided inequalities ``|A_j x - A_j x*| <= band``.
@@ -36,6 +36,13 @@ class SolverOptions:
             every lane then runs until the slowest converges.
         regularization: ``ε`` added to the diagonal entries of a level's Hessian
             that are below it, so that every variable has a cost.
+        proximal: ``ρ`` added to every diagonal entry of every level's Hessian, so
+            that it is positive definite also where least-squares rows are
+            rank-deficient and no bound covers the rest (the solver factors it
+            by Cholesky). It biases a level's optimum by ``O(ρ/λ)``, ``λ`` the
+            smallest curvature of its costs. ``None``: 1e-10 in float64, 1e-6 in
+            float32. This is the one deviation from the seed's rule of
+            regularizing small diagonal entries only.
         status_tolerance: relative residual (stationarity, feasibility,
             complementarity) under which a level counts as solved. ``None``:
             1e-6 in float64, 2e-3 in float32.
@@ -55,6 +62,7 @@ class SolverOptions:
     iterations: int = 15
     tolerance: float | None = None
     regularization: float = 1e-6
+    proximal: float | None = None
     status_tolerance: float | None = None
     rank_tolerance: float | None = None
     band: float | None = None
@@ -83,6 +91,7 @@ class SolverOptions:
             iterations=self.iterations,
             tolerance=self.tolerance,
             regularization=self.regularization,
+            proximal=pick(self.proximal, 1e-10, 1e-6),
             status_tolerance=pick(self.status_tolerance, 1e-6, 2e-3),
             rank_tolerance=pick(self.rank_tolerance, 1e-7, 1e-3),
             band=pick(self.band, 1e-6, 1e-3),
@@ -98,6 +107,7 @@ class ResolvedOptions:
     iterations: int
     tolerance: float | None
     regularization: float
+    proximal: float
     status_tolerance: float
     rank_tolerance: float
     band: float

@@ -22,7 +22,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import qpax
-from qpax.explicit.diff_qp import diff_qp
+from qpax.explicit.pdip import factorize_kkt, solve_kkt_rhs
 
 
 class QPSolution(NamedTuple):
@@ -44,15 +44,23 @@ def _pdip(Q, q, C, d, G, h, iterations, tolerance):
     return QPSolution(x, s, z, y)
 
 
-def _kkt_solve(Q, q, C, d):
-    """Equality-constrained (or unconstrained) QP by one linear solve."""
+def _kkt_solve(Q, q, C, d, proximal):
+    """Equality-constrained (or unconstrained) QP by one linear solve.
+
+    Unconstrained, ``Q + ρI`` is factored once and two steps of iterative
+    refinement against ``Q`` remove the proximal bias to ``O((ρ/λ)³)``."""
     n, m = Q.shape[0], C.shape[0]
+    empty = jnp.zeros(0, q.dtype)
     if m == 0:
-        return QPSolution(jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(Q), -q),
-                          jnp.zeros(0, q.dtype), jnp.zeros(0, q.dtype), jnp.zeros(0, q.dtype))
+        factor = jax.scipy.linalg.cho_factor(Q + proximal * jnp.eye(n, dtype=Q.dtype))
+        x = jax.scipy.linalg.cho_solve(factor, -q)
+        for _ in range(2):
+            x = x - jax.scipy.linalg.cho_solve(factor, Q @ x + q)
+        return QPSolution(x, empty, empty, empty)
+    Q = Q + proximal * jnp.eye(n, dtype=Q.dtype)
     K = jnp.block([[Q, C.T], [C, jnp.zeros((m, m), Q.dtype)]])
     sol = jnp.linalg.solve(K, jnp.concatenate([-q, d]))
-    return QPSolution(sol[:n], jnp.zeros(0, q.dtype), jnp.zeros(0, q.dtype), sol[n:])
+    return QPSolution(sol[:n], empty, empty, sol[n:])
 
 
 @partial(jax.custom_vjp, nondiff_argnums=(6, 7, 8))
@@ -70,16 +78,33 @@ def _solve_ineq_fwd(Q, q, C, d, G, h, iterations, tolerance, kappa):
 
 
 def _solve_ineq_bwd(iterations, tolerance, kappa, res, cotangent):
+    """Implicit differentiation of the KKT conditions at the relaxed point.
+
+    One solve of the (symmetrized) KKT system with the cotangent of ``x`` gives
+    ``dx``, ``dλ̃ = λ dλ`` and ``dν``; then ``∂l/∂Q = ½(dx xᵀ + x dxᵀ)``,
+    ``∂l/∂q = dx``, ``∂l/∂G = dλ̃ xᵀ + λ dxᵀ``, ``∂l/∂h = −dλ̃``,
+    ``∂l/∂C = dν xᵀ + ν dxᵀ``, ``∂l/∂d = −dν``. (qpax 0.1.4's own ``diff_qp``
+    scales the ``λ dxᵀ`` term of ``∂l/∂G`` by ``λ`` once more, which is wrong
+    wherever a multiplier is not 0 or 1; measured against finite differences.)
+    Only ``x`` is differentiated; cotangents of the duals are dropped.
+    """
     Q, q, C, d, G, h, xr, sr, zr, yr = res
-    # Only x is differentiated; cotangents of the duals are dropped.
-    dQ, dq, dC, dd, dG, dh = diff_qp(Q, q, C, d, G, h, xr, sr, zr, yr, cotangent.x)
-    return dQ, dq, dC, dd, dG, dh
+    g = cotangent.x
+    P_inv_vec, L_H, L_F = factorize_kkt(Q, G, C, sr, zr)
+    zeros_p = jnp.zeros(h.shape, g.dtype)
+    dx, _, dlam_t, dnu = solve_kkt_rhs(G, C, sr, zr, P_inv_vec, L_H, L_F, -g, zeros_p, zeros_p,
+                                       jnp.zeros(d.shape, g.dtype))
+    dQ = 0.5 * (jnp.outer(dx, xr) + jnp.outer(xr, dx))
+    dG = jnp.outer(dlam_t, xr) + jnp.outer(zr, dx)
+    dC = jnp.outer(dnu, xr) + jnp.outer(yr, dx)
+    return dQ, dx, dC, -dnu, dG, -dlam_t
 
 
 _solve_ineq.defvjp(_solve_ineq_fwd, _solve_ineq_bwd)
 
 
-def solve_qp(Q, q, G, h, C, d, *, iterations: int, tolerance: float | None, kappa: float) -> QPSolution:
+def solve_qp(Q, q, G, h, C, d, *, iterations: int, tolerance: float | None, kappa: float,
+             proximal: float = 0.0) -> QPSolution:
     """Solve one QP (vmap it for a batch). See the module docstring.
 
     Args:
@@ -87,9 +112,11 @@ def solve_qp(Q, q, G, h, C, d, *, iterations: int, tolerance: float | None, kapp
         iterations: interior-point iterations (exact count when ``tolerance`` is None).
         tolerance: qpax's KKT stopping tolerance, or None for a fixed count.
         kappa: complementarity relaxation used for gradients.
+        proximal: ``ρ`` added to the diagonal of ``Q`` so that it factors.
     """
     if G.shape[0] == 0:
-        return _kkt_solve(Q, q, C, d)
+        return _kkt_solve(Q, q, C, d, proximal)
+    Q = Q + proximal * jnp.eye(Q.shape[0], dtype=Q.dtype)
     return _solve_ineq(Q, q, C, d, G, h, iterations, tolerance, kappa)
 
 

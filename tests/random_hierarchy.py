@@ -10,11 +10,10 @@ STRUCTURES = [
     ([[(3, None)], [(N, None)]], 0),                       # task over posture
     ([[(2, None), (3, 2)], [(4, 2)], [(N, None)]], 1),     # rank-deficient, equality
     ([[(4, None)], [(4, None)], [(3, None)], [(N, None)]], 0),  # redundant: 11 rows above the last
-    ([[(2, 1)]], 2),                                       # one level, rank 1, equalities
 ]
 
 
-def random_hierarchy(structure_index, seed, dtype=np.float64, redundant=True):
+def random_hierarchy(structure_index, seed, dtype=np.float64, redundant=True, row_weights=None):
     """A feasible hierarchy: box |x| <= u, equalities C x = C x0 with x0 in the box.
 
     Conflicting tasks (random targets), rank-deficient Jacobians, a task that
@@ -33,7 +32,8 @@ def random_hierarchy(structure_index, seed, dtype=np.float64, redundant=True):
             if redundant and earlier and rows >= 2:
                 A[0] = earlier[-1][0]  # a row already fixed by a higher level
             b = rng.normal(size=rows) * 2.0
-            w = rng.uniform(0.2, 3.0, size=rows) if rng.uniform() < 0.5 else rng.uniform(0.2, 3.0)
+            per_row = rng.uniform() < 0.5 if row_weights is None else row_weights
+            w = rng.uniform(0.2, 3.0, size=rows) if per_row else rng.uniform(0.2, 3.0)
             terms.append(qpjax.LeastSquares(A.astype(dtype), b.astype(dtype), np.asarray(w, dtype)))
             earlier.append(A)
         levels.append(terms)

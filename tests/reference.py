@@ -32,6 +32,21 @@ def solve_qp64(P, q, G, h, C, d):
     return np.array(sol.x), ok
 
 
+def _independent_rows(C, d, rtol=1e-9):
+    """The same affine set ``{x : C x = d}`` with linearly independent rows (SVD in
+    float64): interior-point solvers fail on redundant equalities. Inconsistent
+    rows are kept as a residual equality, so infeasibility is still detected."""
+    if len(C) == 0:
+        return C, d
+    U, s, Vt = np.linalg.svd(C, full_matrices=False)
+    keep = s > rtol * s[0]
+    C2, d2 = (s[keep, None] * Vt[keep]), U[:, keep].T @ d
+    residual = d - U[:, keep] @ d2
+    if np.max(np.abs(residual)) > 1e-9 * (1 + np.max(np.abs(d))):
+        return C, d  # inconsistent: let the solver report it
+    return C2, d2
+
+
 def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6):
     """Returns (level_x list, solved list); stops at the first unsolved level."""
     levels = [levels] if isinstance(levels, (LeastSquares, Linear)) else list(levels)
@@ -59,6 +74,7 @@ def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6):
         h = np.concatenate([f64(t.h) for t in ineq]) if ineq else np.zeros(0)
         C = np.vstack([f64(t.C) for t in eq] + frozen_A) if (eq or frozen_A) else np.zeros((0, n))
         d = np.concatenate([f64(t.d) for t in eq] + frozen_b) if (eq or frozen_A) else np.zeros(0)
+        C, d = _independent_rows(C, d)
         x, ok = solve_qp64(H, g, G, h, C, d)
         if not ok:
             solved.append(False)

@@ -20,9 +20,11 @@ _solvers = {}
 
 
 def solver(method):
+    """One jitted solve per method for the whole module (jax caches per structure)."""
     if method not in _solvers:
         opts = OPTIONS[method]
-        _solvers[method] = jax.jit(lambda lv, iq, eq: qpjax.solve_hierarchy(lv, iq, eq, options=opts))
+        _solvers[method] = jax.jit(
+            lambda lv, iq, eq=(), fb=None: qpjax.solve_hierarchy(lv, iq, eq, options=opts, fallback=fb))
     return _solvers[method]
 
 
@@ -93,8 +95,7 @@ def test_infeasible_global_constraints_give_no_solution(method, seed, gap):
               [qpjax.LeastSquares(np.eye(n), np.zeros(n))]]
     ineq = [_box(n, gap, -gap)]  # lower bound above upper bound
     fallback = rng.normal(size=n)
-    sol = jax.jit(lambda lv, iq, fb: qpjax.solve_hierarchy(lv, iq, options=OPTIONS[method], fallback=fb))(
-        levels, ineq, fallback)
+    sol = solver(method)(levels, ineq, (), fallback)
     assert int(sol.status) == qpjax.Status.NO_SOLUTION
     assert int(sol.levels_solved) == 0
     np.testing.assert_allclose(sol.x, fallback)
@@ -113,8 +114,7 @@ def test_level_local_constraint_makes_level_2_infeasible(method, seed):
     # level 2 alone: x_0 >= 1 and x_0 <= -1
     bad = qpjax.Inequality(np.array([[1.0, 0, 0, 0], [-1.0, 0, 0, 0]]), np.array([-1.0, -1.0]))
     box = _box(n, -3.0, 3.0)
-    f = jax.jit(lambda lv, iq: qpjax.solve_hierarchy(lv, iq, options=OPTIONS[method]))
-    sol = f([[t0], [t1], [t2, bad]], [box])
+    sol = solver(method)([[t0], [t1], [t2, bad]], [box])
     ref_xs, ref_ok = reference_hierarchy([[t0], [t1], [t2, bad]], [box])
     assert ref_ok == [True, True, False]
     assert int(sol.status) == qpjax.Status.PARTIAL_SOLUTION_FOUND
@@ -226,7 +226,7 @@ def test_vmap_equals_loop_and_no_recompile():
         return qpjax.solve_hierarchy(lv, iq, eq, options=OPTIONS["nullspace"])
 
     f = jax.jit(jax.vmap(solve))
-    problems = [random_hierarchy(1, s) for s in range(6)]
+    problems = [random_hierarchy(1, s, row_weights=True) for s in range(6)]
     batch = jax.tree.map(lambda *a: np.stack(a), *problems)
     sol = f(*batch)
     single = jax.jit(solve)
@@ -241,7 +241,7 @@ def test_vmap_equals_loop_and_no_recompile():
     assert len(traces) == n_traces  # new values: no new trace
 
 
-def _fd_check(fun, args, eps=1e-6, rtol=0.05):
+def _fd_check(fun, args, eps=1e-4, rtol=0.05):
     """Central finite differences of a scalar fun against jax.grad, for every leaf."""
     grads = jax.grad(fun)(args)
     leaves, tree = jax.tree.flatten(args)
