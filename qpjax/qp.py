@@ -70,10 +70,19 @@ def _solve_ineq(Q, q, C, d, G, h, iterations, tolerance, kappa):
 
 def _solve_ineq_fwd(Q, q, C, d, G, h, iterations, tolerance, kappa):
     sol = _pdip(Q, q, C, d, G, h, iterations, tolerance)
+    # Stop relaxing once the relaxed KKT residual is at the dtype's noise level:
+    # Newton steps past that point drift to NaN in float32.
+    relax_tol = 1e-11 if jnp.finfo(Q.dtype).bits > 32 else 1e-5
     xr, sr, zr, yr, _, _ = qpax.relax_qp(
         Q, q, C, d, G, h, sol.x, sol.s, sol.z, sol.y, backend="e",
-        solver_tol=0.0, target_kappa=kappa, max_iter=min(iterations, 10),
+        solver_tol=relax_tol, target_kappa=kappa, max_iter=min(iterations, 10),
     )
+    finite = jnp.all(jnp.isfinite(jnp.concatenate([xr, sr, zr, yr])))
+    floor = jnp.sqrt(kappa)
+    xr = jnp.where(finite, xr, sol.x)
+    sr = jnp.where(finite, sr, jnp.maximum(sol.s, floor))
+    zr = jnp.where(finite, zr, jnp.maximum(sol.z, floor))
+    yr = jnp.where(finite, yr, sol.y)
     return sol, (Q, q, C, d, G, h, xr, sr, zr, yr)
 
 
@@ -97,7 +106,9 @@ def _solve_ineq_bwd(iterations, tolerance, kappa, res, cotangent):
     dQ = 0.5 * (jnp.outer(dx, xr) + jnp.outer(xr, dx))
     dG = jnp.outer(dlam_t, xr) + jnp.outer(zr, dx)
     dC = jnp.outer(dnu, xr) + jnp.outer(yr, dx)
-    return dQ, dx, dC, -dnu, dG, -dlam_t
+    # A failed solve must not poison every gradient of a batch: its gradients are zero.
+    clean = lambda a: jnp.where(jnp.isfinite(a), a, 0.0)
+    return tuple(clean(a) for a in (dQ, dx, dC, -dnu, dG, -dlam_t))
 
 
 _solve_ineq.defvjp(_solve_ineq_fwd, _solve_ineq_bwd)

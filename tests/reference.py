@@ -42,7 +42,7 @@ def _independent_rows(C, d, rtol=1e-9):
     keep = s > rtol * s[0]
     C2, d2 = (s[keep, None] * Vt[keep]), U[:, keep].T @ d
     residual = d - U[:, keep] @ d2
-    if np.max(np.abs(residual)) > 1e-9 * (1 + np.max(np.abs(d))):
+    if np.max(np.abs(residual)) > 1e-7 * (1 + np.max(np.abs(d))):
         return C, d  # inconsistent: let the solver report it
     return C2, d2
 

@@ -1,0 +1,77 @@
+"""Timing and reporting helpers shared by the benchmarks.
+
+Every result records the device and package versions; run times are medians
+over repeats after a warm-up call, with ``block_until_ready``; compile time is
+measured apart (first call minus a run)."""
+
+import json
+import platform
+import statistics
+import time
+from importlib import metadata
+from pathlib import Path
+
+import qpjax  # noqa: F401  (XLA flags before jax starts)
+import jax
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def environment() -> dict:
+    dev = jax.devices()[0]
+    versions = {}
+    for pkg in ("jax", "jaxlib", "qpax", "mujoco", "mujoco-mjx", "numpy", "daqp", "quadprog", "clarabel"):
+        try:
+            versions[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            pass
+    return {
+        "device": f"{dev.platform}:{getattr(dev, 'device_kind', '')}",
+        "cpu": platform.processor() or platform.machine(),
+        "cpu_count": __import__("os").cpu_count(),
+        "x64": bool(jax.config.jax_enable_x64),
+        "versions": versions,
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+    }
+
+
+def time_jax(fn, *args, repeats: int = 7, min_time: float = 0.2):
+    """(compile_s, run_s): compile = first call − one run; run = median of repeats,
+    each repeat looping enough calls to last ``min_time``."""
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    one = time.perf_counter() - t0
+    loops = max(1, int(min_time / max(one, 1e-9)))
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(loops):
+            out = fn(*args)
+        jax.block_until_ready(out)
+        runs.append((time.perf_counter() - t0) / loops)
+    run = statistics.median(runs)
+    return max(first - run, 0.0), run
+
+
+def time_python(fn, repeats: int = 5, min_time: float = 0.2):
+    fn()
+    t0 = time.perf_counter(); fn(); one = time.perf_counter() - t0
+    loops = max(1, int(min_time / max(one, 1e-9)))
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(loops):
+            fn()
+        runs.append((time.perf_counter() - t0) / loops)
+    return statistics.median(runs)
+
+
+def save(name: str, payload: dict, table: str):
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    tag = payload["environment"]["device"].split(":")[0]
+    (RESULTS / f"{name}_{tag}.json").write_text(json.dumps(payload, indent=2))
+    (RESULTS / f"{name}_{tag}.md").write_text(table)
+    print(table)

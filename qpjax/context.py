@@ -1,0 +1,75 @@
+"""What tasks and constraints see: the static build context and the traced state."""
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from qpjax import kinematics
+from qpjax.kinematics import Frame, Kinematics
+from qpjax.rotation import skew
+
+
+@dataclass
+class BuildContext:
+    """Static facts about the robot, shared by every task and constraint of a controller.
+
+    Attributes:
+        model: the MuJoCo model.
+        dt: control period (s).
+        joints: names of the controlled joints, in the order of ``v`` and ``τ``.
+        dofs, qpos_idx: their dof and qpos indices.
+        frames: every frame a task or constraint asked for, by name (static order).
+    """
+
+    model: mujoco.MjModel
+    dt: float
+    joints: tuple[str, ...]
+    dofs: tuple[int, ...]
+    qpos_idx: tuple[int, ...]
+    frames: dict[str, Frame] = field(default_factory=dict)
+
+    @property
+    def nc(self) -> int:
+        return len(self.dofs)
+
+    def frame(self, name: str) -> int:
+        """Index of a frame in :attr:`State.kin`'s arrays; registers it on first use."""
+        if name not in self.frames:
+            self.frames[name] = kinematics.frame(self.model, name)
+        return list(self.frames).index(name)
+
+    def joint_subset(self, joints) -> np.ndarray:
+        """Indices into the controlled joints of a subset given by name (None: all)."""
+        if joints is None:
+            return np.arange(self.nc)
+        idx = []
+        for j in joints:
+            if j not in self.joints:
+                raise ValueError(f"joint {j!r} is not a controlled joint; controlled: {', '.join(self.joints)}")
+            idx.append(self.joints.index(j))
+        if len(set(idx)) != len(idx):
+            raise ValueError(f"duplicate joints in {list(joints)}")
+        return np.asarray(idx)
+
+
+class State(NamedTuple):
+    """Traced quantities a task or constraint reads (one robot; vmapped for a batch)."""
+
+    kin: Kinematics
+    dt: float
+
+
+def body_jacobian(state: State, body: int, root: int, reference: int) -> jax.Array:
+    """``(6, nc)`` twist of ``body``'s origin relative to ``root``, expressed in the
+    orientation of ``reference``: ``Rᵀ_ref [J_v,b − J_v,r + [p_b − p_r]× J_ω,r ; J_ω,b − J_ω,r]``.
+    Joints above both ``root`` and ``body`` cancel, so only those between them enter."""
+    k = state.kin
+    J_b, J_r = k.jac[body], k.jac[root]
+    Jv = J_b[:3] - J_r[:3] + skew(k.pos[body] - k.pos[root]) @ J_r[3:]
+    Jw = J_b[3:] - J_r[3:]
+    R = k.rot[reference]
+    return jnp.concatenate([R.T @ Jv, R.T @ Jw], axis=0)

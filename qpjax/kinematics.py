@@ -1,0 +1,121 @@
+"""Kinematics and dynamics of a kinematic tree from MJX: the only module that calls MJX.
+
+From an ``mjx.Data`` with ``qpos``/``qvel`` set, :func:`compute` runs MJX's
+position and velocity stages (kinematics, COM, composite inertia, RNE) and
+returns, for a static list of frames (bodies or sites) and a static group of
+controlled joints, everything the tasks and constraints need:
+
+* frame poses ``pos (F, 3)``, ``rot (F, 3, 3)`` in the world;
+* frame Jacobians ``jac (F, 6, nc)``: the world-frame twist ``[v; ω]`` of the
+  frame's origin, per controlled joint velocity (``mjx.jac`` returns ``(nv, 3)``,
+  the transpose of C's ``mj_jac``);
+* ``M (nc, nc)``: the controlled-joint block of the joint-space inertia matrix
+  (armature included), ``bias (nc,)``: ``qfrc_bias`` (gravity, Coriolis,
+  centrifugal) of the controlled joints;
+* ``q (nc,)``, ``qdot (nc,)`` of the controlled joints.
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+
+class Frame(NamedTuple):
+    """A frame on the robot: a MuJoCo body or site, by id (static)."""
+
+    kind: str  # "body" | "site" | "world"
+    id: int
+    body: int  # the body the frame moves with
+
+
+class Kinematics(NamedTuple):
+    pos: jax.Array
+    rot: jax.Array
+    jac: jax.Array
+    M: jax.Array
+    bias: jax.Array
+    q: jax.Array
+    qdot: jax.Array
+
+
+def frame(model: mujoco.MjModel, name: str) -> Frame:
+    """Resolve a body or site name (bodies first); ``"world"`` is the world frame."""
+    if name == "world":
+        return Frame("world", 0, 0)
+    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+    if bid >= 0:
+        return Frame("body", bid, bid)
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
+    if sid >= 0:
+        return Frame("site", sid, int(model.site_bodyid[sid]))
+    bodies = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(model.nbody)]
+    sites = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SITE, i) for i in range(model.nsite)]
+    raise ValueError(f"unknown body or site {name!r}; bodies: {', '.join(b for b in bodies if b)}; "
+                     f"sites: {', '.join(s for s in sites if s) or '(none)'}")
+
+
+def joint_dofs(model: mujoco.MjModel, joints) -> tuple[list[int], list[int]]:
+    """(dof indices, qpos indices) of named hinge/slide joints (None: all of them)."""
+    hinge_slide = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+    valid = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)
+             if model.jnt_type[j] in hinge_slide]
+    if joints is None:
+        ids = [j for j in range(model.njnt) if model.jnt_type[j] in hinge_slide]
+    else:
+        ids = []
+        for name in joints:
+            j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if j < 0 or model.jnt_type[j] not in hinge_slide:
+                raise ValueError(f"unknown hinge/slide joint {name!r}; valid joints: {', '.join(valid)}")
+            ids.append(j)
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"duplicate joints in {list(joints)}")
+    if not ids:
+        raise ValueError("the model has no hinge or slide joint to control")
+    return [int(model.jnt_dofadr[j]) for j in ids], [int(model.jnt_qposadr[j]) for j in ids]
+
+
+def put_model(model: mujoco.MjModel) -> mjx.Model:
+    return mjx.put_model(model)
+
+
+def _stages(m: mjx.Model, d: mjx.Data) -> mjx.Data:
+    d = mjx.kinematics(m, d)
+    d = mjx.com_pos(m, d)
+    d = mjx.crb(m, d)
+    d = mjx.com_vel(m, d)
+    return mjx.rne(m, d)
+
+
+def compute(m: mjx.Model, d: mjx.Data, frames: tuple[Frame, ...], dofs: tuple[int, ...],
+            qpos_idx: tuple[int, ...], need_dynamics: bool = True) -> Kinematics:
+    """See the module docstring. ``frames``, ``dofs``, ``qpos_idx`` are static."""
+    d = _stages(m, d) if need_dynamics else mjx.com_pos(m, mjx.kinematics(m, d))
+    dofs = np.asarray(dofs)
+    pos, rot, jac = [], [], []
+    for f in frames:
+        if f.kind == "world":
+            p, R = jnp.zeros(3, d.qpos.dtype), jnp.eye(3, dtype=d.qpos.dtype)
+            J = jnp.zeros((6, len(dofs)), d.qpos.dtype)
+        else:
+            if f.kind == "body":
+                p, R = d.xpos[f.id], d.xmat[f.id].reshape(3, 3)
+            else:
+                p, R = d.site_xpos[f.id], d.site_xmat[f.id].reshape(3, 3)
+            jacp, jacr = mjx.jac(m, d, p, f.body)  # (nv, 3) each
+            J = jnp.concatenate([jacp.T, jacr.T], axis=0)[:, dofs]
+        pos.append(p); rot.append(R); jac.append(J)
+    nc = len(dofs)
+    if need_dynamics:
+        M = mjx.full_m(m, d)[np.ix_(dofs, dofs)]
+        bias = d.qfrc_bias[dofs]
+    else:
+        M = jnp.zeros((nc, nc), d.qpos.dtype)
+        bias = jnp.zeros((nc,), d.qpos.dtype)
+    stack = lambda xs, shape: jnp.stack(xs) if xs else jnp.zeros((0,) + shape, d.qpos.dtype)
+    return Kinematics(stack(pos, (3,)), stack(rot, (3, 3)), stack(jac, (6, nc)), M, bias,
+                      d.qpos[np.asarray(qpos_idx)], d.qvel[dofs])

@@ -1,0 +1,42 @@
+"""The optimization variable ``x``: named blocks in a fixed order, decided at build time.
+
+A kinematic-tree controller has at most ``joint_velocity`` (``v``) and
+``joint_force`` (``τ``), each of size ``nc`` (controlled joints); a block exists
+only if a task or constraint uses it. Tasks and constraints give their rows per
+block, and :meth:`Variables.assemble` places them in ``x``'s columns.
+"""
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+
+JOINT_VELOCITY = "joint_velocity"
+JOINT_FORCE = "joint_force"
+ORDER = (JOINT_VELOCITY, JOINT_FORCE)
+
+
+@dataclass(frozen=True)
+class Variables:
+    names: tuple[str, ...]
+    size: int  # of each block
+
+    @property
+    def n(self) -> int:
+        return self.size * len(self.names)
+
+    def __contains__(self, name) -> bool:
+        return name in self.names
+
+    def offset(self, name: str) -> int:
+        return self.names.index(name) * self.size
+
+    def assemble(self, blocks: dict, rows: int, dtype) -> jax.Array:
+        """``(rows, n)`` matrix from ``{block name: (rows, size) matrix}``."""
+        parts = [blocks[name] if name in blocks else jnp.zeros((rows, self.size), dtype)
+                 for name in self.names]
+        return jnp.concatenate(parts, axis=1)
+
+    def get(self, x: jax.Array, name: str) -> jax.Array:
+        o = self.offset(name)
+        return x[o:o + self.size]
