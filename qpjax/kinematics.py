@@ -60,7 +60,7 @@ def frame(model: mujoco.MjModel, name: str) -> Frame:
 
 def joint_dofs(model: mujoco.MjModel, joints) -> tuple[list[int], list[int]]:
     """(dof indices, qpos indices) of named hinge/slide joints (None: all of them)."""
-    hinge_slide = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+    hinge_slide = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
     valid = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)
              if model.jnt_type[j] in hinge_slide]
     if joints is None:

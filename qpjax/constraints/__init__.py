@@ -1,0 +1,11 @@
+"""Constraints: each lowers to inequality rows ``G x ≤ h`` that hold on every level."""
+
+from qpjax.constraints.base import UNBOUNDED, Constraint, ConstraintRows
+from qpjax.constraints.body import BodyVelocityConstraint
+from qpjax.constraints.joint import (JointAccelerationConstraint, JointForceConstraint, JointPositionConstraint,
+                                     JointVelocityConstraint)
+
+__all__ = [
+    "BodyVelocityConstraint", "Constraint", "ConstraintRows", "JointAccelerationConstraint",
+    "JointForceConstraint", "JointPositionConstraint", "JointVelocityConstraint", "UNBOUNDED",
+]

@@ -1,0 +1,36 @@
+"""Body constraints."""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from qpjax.constraints.base import Constraint, ConstraintRows
+from qpjax.context import State, body_jacobian
+from qpjax.variables import JOINT_VELOCITY
+
+
+class BodyVelocityParams(NamedTuple):
+    maximum: jax.Array  # (6,) |twist| bound, in the reference frame
+
+
+class BodyVelocityConstraint(Constraint):
+    """``−v_max ≤ Rᵀ_ref J v ≤ v_max``: the frame's world twist, read in the
+    reference orientation, stays in a box given in that frame."""
+
+    def __init__(self, frame: str, reference: str = "world", max_velocity=(1.0, 1.0, 1.0, 3.0, 3.0, 3.0)):
+        self.frame, self.reference, self.max_velocity = frame, reference, max_velocity
+
+    def bind(self, ctx):
+        self._body, self._world, self._ref = ctx.frame(self.frame), ctx.frame("world"), ctx.frame(self.reference)
+        if np.shape(self.max_velocity) not in ((), (6,)):
+            raise ValueError(f"max_velocity must be a scalar or (6,), got shape {np.shape(self.max_velocity)}")
+
+    def default_params(self, ctx):
+        return BodyVelocityParams(np.asarray(self.max_velocity, np.float64) * np.ones(6))
+
+    def rows(self, params, state: State):
+        J = body_jacobian(state, self._body, self._world, self._ref)
+        return ConstraintRows({JOINT_VELOCITY: jnp.concatenate([J, -J])},
+                              jnp.concatenate([params.maximum, params.maximum]))

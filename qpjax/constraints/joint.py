@@ -1,0 +1,155 @@
+"""Joint constraints (DESIGN §3), on all controlled joints or a subset.
+
+Defaults come from the model: joint ranges (``jnt_range``), velocity limits from
+the custom numeric ``velocity_limit`` (one value per joint of the model, in
+joint order), force limits from ``actuatorfrcrange`` or else the
+``ctrlrange × gear`` of the motors on the joint. Every limit is a traced param.
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from qpjax.constraints.base import UNBOUNDED, Constraint, ConstraintRows
+from qpjax.context import BuildContext, State
+from qpjax.variables import JOINT_FORCE, JOINT_VELOCITY
+
+
+class JointRangeParams(NamedTuple):
+    lower: jax.Array  # (k,)
+    upper: jax.Array  # (k,)
+
+
+class JointLimitParams(NamedTuple):
+    maximum: jax.Array  # (k,), symmetric: |·| <= maximum
+
+
+def _joint_ids(ctx: BuildContext, idx):
+    names = [ctx.joints[i] for i in idx]
+    return [mujoco.mj_name2id(ctx.model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
+
+
+def model_position_limits(ctx: BuildContext, idx):
+    m = ctx.model
+    lo, hi = [], []
+    for j in _joint_ids(ctx, idx):
+        if m.jnt_limited[j]:
+            lo.append(m.jnt_range[j, 0]); hi.append(m.jnt_range[j, 1])
+        else:
+            lo.append(-UNBOUNDED); hi.append(UNBOUNDED)
+    return np.asarray(lo), np.asarray(hi)
+
+
+def model_velocity_limits(ctx: BuildContext, idx):
+    m = ctx.model
+    nid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, "velocity_limit")
+    if nid < 0:
+        return None
+    adr, size = m.numeric_adr[nid], m.numeric_size[nid]
+    data = m.numeric_data[adr:adr + size]
+    hinge_slide = [j for j in range(m.njnt) if m.jnt_type[j] in (int(mujoco.mjtJoint.mjJNT_HINGE),
+                                                                 int(mujoco.mjtJoint.mjJNT_SLIDE))]
+    if size != len(hinge_slide):
+        raise ValueError(f"custom numeric 'velocity_limit' has {size} values; the model has "
+                         f"{len(hinge_slide)} hinge/slide joints")
+    return np.asarray([data[hinge_slide.index(j)] for j in _joint_ids(ctx, idx)])
+
+
+def model_force_limits(ctx: BuildContext, idx):
+    m = ctx.model
+    lo, hi = [], []
+    for j in _joint_ids(ctx, idx):
+        if m.jnt_actfrclimited[j]:
+            lo.append(m.jnt_actfrcrange[j, 0]); hi.append(m.jnt_actfrcrange[j, 1])
+            continue
+        acts = [a for a in range(m.nu) if m.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_JOINT)
+                and m.actuator_trnid[a, 0] == j and m.actuator_ctrllimited[a]]
+        if not acts:
+            lo.append(-UNBOUNDED); hi.append(UNBOUNDED)
+            continue
+        g = [m.actuator_gear[a, 0] for a in acts]
+        lo.append(sum(min(g_ * m.actuator_ctrlrange[a, 0], g_ * m.actuator_ctrlrange[a, 1]) for a, g_ in zip(acts, g)))
+        hi.append(sum(max(g_ * m.actuator_ctrlrange[a, 0], g_ * m.actuator_ctrlrange[a, 1]) for a, g_ in zip(acts, g)))
+    return np.asarray(lo), np.asarray(hi)
+
+
+class _JointConstraint(Constraint):
+    def __init__(self, joints=None):
+        self.joints = None if joints is None else tuple(joints)
+
+    def bind(self, ctx):
+        self._idx = ctx.joint_subset(self.joints)
+        self._E = np.eye(ctx.nc)[self._idx]
+
+    def _box(self, var, upper_h, lower_h, dtype, scale=1.0):
+        """Rows ``scale·E x ≤ upper_h`` and ``−scale·E x ≤ lower_h``."""
+        E = jnp.asarray(self._E, dtype) * scale
+        return ConstraintRows({var: jnp.concatenate([E, -E])}, jnp.concatenate([upper_h, lower_h]))
+
+
+class JointPositionConstraint(_JointConstraint):
+    """``q_min ≤ q + dt v ≤ q_max``: the next position stays in range."""
+
+    def default_params(self, ctx):
+        return JointRangeParams(*model_position_limits(ctx, self._idx))
+
+    def rows(self, params, state: State):
+        q = state.kin.q[self._idx]
+        return self._box(JOINT_VELOCITY, params.upper - q, q - params.lower, q.dtype, state.dt)
+
+
+class JointVelocityConstraint(_JointConstraint):
+    """``|v| ≤ v_max``. Default from the model's custom numeric ``velocity_limit``,
+    or ``max_velocity`` given here."""
+
+    def __init__(self, joints=None, max_velocity=None):
+        super().__init__(joints)
+        self.max_velocity = max_velocity
+
+    def default_params(self, ctx):
+        k = len(self._idx)
+        if self.max_velocity is not None:
+            return JointLimitParams(np.asarray(self.max_velocity, np.float64) * np.ones(k))
+        v = model_velocity_limits(ctx, self._idx)
+        if v is None:
+            raise ValueError("JointVelocityConstraint: the model has no velocity limits (custom numeric "
+                             "'velocity_limit'); pass max_velocity=")
+        return JointLimitParams(v)
+
+    def rows(self, params, state):
+        return self._box(JOINT_VELOCITY, params.maximum, params.maximum, state.kin.q.dtype)
+
+
+class JointAccelerationConstraint(_JointConstraint):
+    """``|v − q̇| ≤ dt a_max``."""
+
+    def __init__(self, joints=None, max_acceleration=10.0):
+        super().__init__(joints)
+        self.max_acceleration = max_acceleration
+
+    def default_params(self, ctx):
+        return JointLimitParams(np.asarray(self.max_acceleration, np.float64) * np.ones(len(self._idx)))
+
+    def rows(self, params, state):
+        qd = state.kin.qdot[self._idx]
+        da = state.dt * params.maximum
+        return self._box(JOINT_VELOCITY, da + qd, da - qd, qd.dtype)
+
+
+class JointForceConstraint(_JointConstraint):
+    """``τ_min ≤ τ + b ≤ τ_max``: room is left for the bias forces ``b`` that the
+    controller or the robot adds (DESIGN §3). Added automatically on every
+    controlled joint when ``joint_force`` exists (as ``"joint_force_limits"``),
+    unless one is given."""
+
+    variables = (JOINT_FORCE,)
+
+    def default_params(self, ctx):
+        return JointRangeParams(*model_force_limits(ctx, self._idx))
+
+    def rows(self, params, state):
+        b = state.kin.bias[self._idx]
+        return self._box(JOINT_FORCE, params.upper - b, b - params.lower, b.dtype)

@@ -1,0 +1,167 @@
+"""What every controller shares: registering tasks and constraints with their
+priorities and weights (static), default params (traced), and lowering both to
+one :func:`qpjax.solve_hierarchy` call.
+
+A controller subclass decides the variables, the kinematics it computes from
+``mjx.Data`` and the commands it returns; see ``kinematic_tree.py``, ``auv.py``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from qpjax.constraints.base import Constraint
+from qpjax.hierarchy import levels_by_priority, solve_hierarchy
+from qpjax.options import SolverOptions
+from qpjax.priority import Priority
+from qpjax.tasks.base import Task
+from qpjax.terms import Inequality, LeastSquares
+from qpjax.variables import Variables
+
+
+class TaskEntry(NamedTuple):
+    task: Task
+    priority: Priority
+
+
+class ControllerSpec:
+    """The static part of a controller: tasks, constraints, variables, options."""
+
+    def __init__(self):
+        self.tasks: dict[str, TaskEntry] = {}
+        self.constraints: dict[str, Constraint] = {}
+        self.default_weights: dict[str, float] = {}
+
+    def check_name(self, name: str):
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"a task or constraint name must be a non-empty str, got {name!r}")
+        if name in self.tasks or name in self.constraints:
+            raise ValueError(f"duplicate name {name!r}: names of tasks and constraints must be unique")
+
+
+def check_params(defaults: dict, params: dict):
+    """Raise, at trace time, if ``params`` does not have the structure and shapes of
+    ``defaults`` (scalars may be given per row where the default is a scalar)."""
+    if set(params) != set(defaults):
+        missing, extra = set(defaults) - set(params), set(params) - set(defaults)
+        raise ValueError(f"params keys differ from init_params(): missing {sorted(missing)}, "
+                         f"unknown {sorted(extra)}")
+    for name, default in defaults.items():
+        given = params[name]
+        if type(given) is not type(default):
+            raise ValueError(f"params[{name!r}] must be a {type(default).__name__}, got {type(given).__name__}")
+        for field, d_leaf, g_leaf in zip(default._fields, default, given):
+            d_leaves, g_leaves = jax.tree.leaves(d_leaf), jax.tree.leaves(g_leaf)
+            if len(d_leaves) != len(g_leaves):
+                raise ValueError(f"params[{name!r}].{field} has the wrong structure")
+            for dl, gl in zip(d_leaves, g_leaves):
+                ds, gs = np.shape(dl), np.shape(gl)
+                if gs != ds and not (ds == () and len(gs) == 1):
+                    raise ValueError(f"params[{name!r}].{field} has shape {gs}; expected {ds}")
+
+
+class ControllerBase:
+    """Builder: ``add_task``, ``add_constraint``, then :meth:`build`."""
+
+    allowed_variables: tuple[str, ...] = ()
+
+    def __init__(self, ctx, options: SolverOptions):
+        if not isinstance(options, SolverOptions):
+            raise TypeError(f"options must be a qpjax.SolverOptions, got {type(options).__name__}")
+        self.ctx = ctx
+        self.options = options
+        self.spec = ControllerSpec()
+        self._built = False
+
+    def _check_open(self):
+        if self._built:
+            raise RuntimeError("the controller is built; its structure is static. Make a new one to change it")
+
+    def add_task(self, name: str, task: Task, priority: int = 0, weight: float = 1.0):
+        """Add ``task`` at ``priority`` (0 is the highest; gaps allowed) with ``weight``
+        (its default; the weight is a traced param)."""
+        self._check_open()
+        self.spec.check_name(name)
+        if not isinstance(task, Task):
+            raise TypeError(f"task {name!r} must be a qpjax.tasks.Task, got {type(task).__name__}")
+        prio = Priority(priority)
+        w = np.asarray(weight, np.float64)
+        if not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise ValueError(f"task {name!r}: weight must be finite and >= 0, got {weight!r}")
+        for var in task.variables:
+            if var not in self.allowed_variables:
+                raise ValueError(f"task {name!r} ({type(task).__name__}) needs variable {var!r}, which "
+                                 f"{type(self).__name__} does not have (it has {self.allowed_variables})")
+        task.bind(self.ctx)
+        self.spec.tasks[name] = TaskEntry(task, prio)
+        self.spec.default_weights[name] = float(w) if w.ndim == 0 else w
+        return self
+
+    def add_constraint(self, name: str, constraint: Constraint):
+        """Add a hard constraint; it holds on every level."""
+        self._check_open()
+        self.spec.check_name(name)
+        if not isinstance(constraint, Constraint):
+            raise TypeError(f"constraint {name!r} must be a qpjax.constraints.Constraint, "
+                            f"got {type(constraint).__name__}")
+        for var in constraint.variables:
+            if var not in self.allowed_variables:
+                raise ValueError(f"constraint {name!r} needs variable {var!r}, which {type(self).__name__} "
+                                 f"does not have")
+        constraint.bind(self.ctx)
+        self.spec.constraints[name] = constraint
+        return self
+
+
+def used_variables(spec: ControllerSpec, order: tuple[str, ...]) -> tuple[str, ...]:
+    used = {v for e in spec.tasks.values() for v in e.task.variables}
+    used |= {v for c in spec.constraints.values() for v in c.variables}
+    return tuple(v for v in order if v in used)
+
+
+def default_params(spec: ControllerSpec, ctx) -> dict:
+    params = {}
+    for name, entry in spec.tasks.items():
+        p = entry.task.default_params(ctx)
+        params[name] = p._replace(weight=np.asarray(spec.default_weights[name], np.float64))
+    for name, c in spec.constraints.items():
+        params[name] = c.default_params(ctx)
+    return params
+
+
+def as_arrays(params: dict, dtype=None) -> dict:
+    dtype = dtype or jnp.zeros(()).dtype  # float32, or float64 under jax_enable_x64
+    return jax.tree.map(lambda a: jnp.asarray(a, dtype), params)
+
+
+def lower_and_solve(spec: ControllerSpec, variables: Variables, params: dict, state, options: SolverOptions,
+                    equalities=()):
+    """Lower every task and constraint and solve the hierarchy.
+
+    Returns ``(HierarchySolution, level_priorities)``."""
+    dtype = state.kin.q.dtype
+    prioritized = []
+    for name, entry in spec.tasks.items():
+        for term in entry.task.terms(params[name], state):
+            m = term.b.shape[0]
+            A = variables.assemble(term.blocks, m, dtype)
+            prio = entry.priority.subtask(term.local_priority).real
+            prioritized.append((prio, LeastSquares(A, term.b, term.weight)))
+    if not prioritized:
+        raise ValueError("the controller has no task")
+    priorities = sorted({p for p, _ in prioritized})
+    levels = levels_by_priority(prioritized)
+    inequalities = []
+    for name, c in spec.constraints.items():
+        rows = c.rows(params[name], state)
+        inequalities.append(Inequality(variables.assemble(rows.blocks, rows.h.shape[0], dtype), rows.h))
+    sol = solve_hierarchy(levels, inequalities, equalities, options=options,
+                          fallback=jnp.zeros((variables.n,), dtype))
+    return sol, tuple(priorities)
+
+
+Params = dict[str, Any]

@@ -1,0 +1,164 @@
+"""The kinematic-tree controller (DESIGN §3): serial arms and other trees.
+
+Variables ``joint_velocity`` ``v`` (the velocity command for the next period)
+and ``joint_force`` ``τ`` (bias excluded), each over the controlled joints and
+present only if a task or constraint uses it. With both, dynamics consistency
+``τ = M (v − q̇)/dt`` holds on every level; with ``τ``, force limits
+``τ_min ≤ τ + b ≤ τ_max`` are added (``"joint_force_limits"``) unless a
+:class:`~qpjax.constraints.JointForceConstraint` is given. Outputs:
+
+* ``joint_velocity``: ``v``, or ``q̇ + dt M⁻¹ τ`` without ``v``;
+* ``joint_force``: ``τ`` (+ ``b`` with ``include_bias_force_in_command``), or
+  ``M (v − q̇)/dt`` (+ ``b``) without ``τ``.
+
+With :attr:`Status.NO_SOLUTION` the command is the safe fallback: zero joint
+velocity, and zero joint force (bias compensation only, when it is included).
+
+    ctrl = qpjax.KinematicTreeController(model, dt=0.01)
+    ctrl.add_task("reach", qpjax.tasks.BodyPoseTask("hand"), priority=0)
+    ctrl.add_task("posture", qpjax.tasks.JointPositionTask(), priority=1)
+    ctrl.add_constraint("vel", qpjax.constraints.JointVelocityConstraint())
+    controller = ctrl.build()
+    params = controller.init_params()
+    cmd = controller.solve(params, data)          # data: mjx.Data
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from qpjax import kinematics
+from qpjax.constraints.joint import JointForceConstraint
+from qpjax.context import BuildContext, State
+from qpjax.controllers.base import (ControllerBase, as_arrays, check_params, default_params, lower_and_solve,
+                                    used_variables)
+from qpjax.options import SolverOptions
+from qpjax.status import Status
+from qpjax.terms import Equality
+from qpjax.variables import JOINT_FORCE, JOINT_VELOCITY, ORDER, Variables
+
+
+class KinematicTreeCommand(NamedTuple):
+    """Per robot (leading batch axes under vmap). An output that is off is None."""
+
+    joint_velocity: jax.Array | None  # (nc,)
+    joint_force: jax.Array | None  # (nc,)
+    status: jax.Array  # int32 qpjax.Status
+    levels_solved: jax.Array  # int32
+    level_solved: jax.Array  # (L,) bool
+
+
+class KinematicTreeController(ControllerBase):
+    """Builder of a kinematic-tree controller. Static from :meth:`build` on.
+
+    Args:
+        model: ``mujoco.MjModel``.
+        dt: control period in seconds (the time ``v`` is held).
+        joints: names of the controlled hinge/slide joints (None: all of them).
+        velocity_output, force_output: which commands to return.
+        include_bias_force_in_command: add ``b = qfrc_bias`` to the force
+            command (off for robots that compensate it themselves, e.g. a Panda).
+        options: :class:`qpjax.SolverOptions`.
+    """
+
+    allowed_variables = ORDER
+
+    def __init__(self, model: mujoco.MjModel, dt: float, joints=None, velocity_output: bool = True,
+                 force_output: bool = False, include_bias_force_in_command: bool = True,
+                 options: SolverOptions = SolverOptions()):
+        if not isinstance(model, mujoco.MjModel):
+            raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
+        if not (isinstance(dt, (int, float)) and dt > 0):
+            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+        if not (velocity_output or force_output):
+            raise ValueError("at least one of velocity_output and force_output must be on")
+        dofs, qpos_idx = kinematics.joint_dofs(model, joints)
+        names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(model.dof_jntid[d])) for d in dofs)
+        ctx = BuildContext(model, float(dt), names, tuple(dofs), tuple(qpos_idx))
+        ctx.frame("world")
+        super().__init__(ctx, options)
+        self.velocity_output, self.force_output = velocity_output, force_output
+        self.include_bias = include_bias_force_in_command
+
+    def build(self) -> BuiltKinematicTreeController:
+        self._check_open()
+        if not self.spec.tasks:
+            raise ValueError("add at least one task before build()")
+        names = used_variables(self.spec, ORDER)
+        if JOINT_FORCE in names and not any(isinstance(c, JointForceConstraint)
+                                            for c in self.spec.constraints.values()):
+            self.add_constraint("joint_force_limits", JointForceConstraint())
+        self._built = True
+        return BuiltKinematicTreeController(self, Variables(names, self.ctx.nc))
+
+
+class BuiltKinematicTreeController:
+    """The built controller: :meth:`init_params` and the pure :meth:`solve`."""
+
+    def __init__(self, builder: KinematicTreeController, variables: Variables):
+        self.ctx = builder.ctx
+        self.spec = builder.spec
+        self.options = builder.options
+        self.variables = variables
+        self.velocity_output, self.force_output = builder.velocity_output, builder.force_output
+        self.include_bias = builder.include_bias
+        self.model = builder.ctx.model
+        self.mjx_model = mjx.put_model(self.model)
+        self.frames = tuple(self.ctx.frames.values())
+        self.joints = self.ctx.joints
+        self._defaults = default_params(self.spec, self.ctx)
+        self.need_dynamics = JOINT_FORCE in variables or self.force_output
+
+    def init_params(self, dtype=None) -> dict:
+        """Default params: ``{name: NamedTuple}`` of arrays (targets at ``qpos0``,
+        weights as added, limits from the model)."""
+        return as_arrays(self._defaults, dtype)
+
+    def make_data(self, qpos=None, qvel=None) -> mjx.Data:
+        """An ``mjx.Data`` of this model with ``qpos``/``qvel`` set (defaults: ``qpos0``, 0)."""
+        d = mjx.make_data(self.mjx_model)
+        if qpos is not None:
+            d = d.replace(qpos=jnp.asarray(qpos, d.qpos.dtype))
+        if qvel is not None:
+            d = d.replace(qvel=jnp.asarray(qvel, d.qvel.dtype))
+        return d
+
+    def kinematics(self, data: mjx.Data) -> kinematics.Kinematics:
+        return kinematics.compute(self.mjx_model, data, self.frames, self.ctx.dofs, self.ctx.qpos_idx,
+                                  self.need_dynamics)
+
+    def solve(self, params: dict, data: mjx.Data) -> KinematicTreeCommand:
+        """One control step for one robot; pure (jit, vmap and grad it)."""
+        check_params(self._defaults, params)
+        kin = self.kinematics(data)
+        dtype = kin.q.dtype
+        params = jax.tree.map(lambda a: jnp.asarray(a, dtype), params)
+        state = State(kin, self.ctx.dt)
+        var, dt = self.variables, self.ctx.dt
+        equalities = ()
+        if JOINT_VELOCITY in var and JOINT_FORCE in var:
+            # τ − M v / dt = −M q̇ / dt
+            C = var.assemble({JOINT_VELOCITY: -kin.M / dt, JOINT_FORCE: jnp.eye(var.size, dtype=dtype)},
+                             var.size, dtype)
+            equalities = (Equality(C, -kin.M @ kin.qdot / dt),)
+        sol, _ = lower_and_solve(self.spec, var, params, state, self.options, equalities)
+        ok = sol.status != Status.NO_SOLUTION
+        v = var.get(sol.x, JOINT_VELOCITY) if JOINT_VELOCITY in var else None
+        tau = var.get(sol.x, JOINT_FORCE) if JOINT_FORCE in var else None
+        velocity = force = None
+        if self.velocity_output:
+            if v is None:
+                v = kin.qdot + dt * jnp.linalg.solve(kin.M, tau)
+            velocity = jnp.where(ok, v, 0.0)
+        if self.force_output:
+            if tau is None:
+                tau = kin.M @ (v - kin.qdot) / dt
+            tau = jnp.where(ok, tau, 0.0)
+            force = tau + kin.bias if self.include_bias else tau
+        return KinematicTreeCommand(velocity, force, sol.status, sol.levels_solved, sol.level_solved)
