@@ -81,6 +81,11 @@ class ControllerBase:
         if self._built:
             raise RuntimeError("the controller is built; its structure is static. Make a new one to change it")
 
+    def _check_variable(self, who: str, var: str):
+        if var not in self.allowed_variables:
+            raise ValueError(f"{who} needs variable {var!r}, which {type(self).__name__} does not have "
+                             f"(it has {', '.join(self.allowed_variables)})")
+
     def add_task(self, name: str, task: Task, priority: int = 0, weight: float = 1.0):
         """Add ``task`` at ``priority`` (0 is the highest; gaps allowed) with ``weight``
         (its default; the weight is a traced param)."""
@@ -93,9 +98,7 @@ class ControllerBase:
         if not np.all(np.isfinite(w)) or np.any(w < 0):
             raise ValueError(f"task {name!r}: weight must be finite and >= 0, got {weight!r}")
         for var in task.variables:
-            if var not in self.allowed_variables:
-                raise ValueError(f"task {name!r} ({type(task).__name__}) needs variable {var!r}, which "
-                                 f"{type(self).__name__} does not have (it has {self.allowed_variables})")
+            self._check_variable(f"task {name!r} ({type(task).__name__})", var)
         task.bind(self.ctx)
         self.spec.tasks[name] = TaskEntry(task, prio)
         self.spec.default_weights[name] = float(w) if w.ndim == 0 else w
@@ -109,9 +112,7 @@ class ControllerBase:
             raise TypeError(f"constraint {name!r} must be a qpjax.constraints.Constraint, "
                             f"got {type(constraint).__name__}")
         for var in constraint.variables:
-            if var not in self.allowed_variables:
-                raise ValueError(f"constraint {name!r} needs variable {var!r}, which {type(self).__name__} "
-                                 f"does not have")
+            self._check_variable(f"constraint {name!r} ({type(constraint).__name__})", var)
         constraint.bind(self.ctx)
         self.spec.constraints[name] = constraint
         return self

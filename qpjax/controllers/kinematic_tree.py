@@ -86,6 +86,18 @@ class KinematicTreeController(ControllerBase):
         self.velocity_output, self.force_output = velocity_output, force_output
         self.include_bias = include_bias_force_in_command
 
+    def _check_variable(self, who, var):
+        super()._check_variable(who, var)
+        if var == JOINT_FORCE:
+            m = self.ctx.model
+            actuated = {int(m.actuator_trnid[a, 0]) for a in range(m.nu)
+                        if m.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_JOINT)}
+            missing = [j for j in self.ctx.joints
+                       if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) not in actuated]
+            if missing:
+                raise ValueError(f"{who} needs joint_force, which is impossible here: joints "
+                                 f"{', '.join(missing)} have no actuator")
+
     def build(self) -> BuiltKinematicTreeController:
         self._check_open()
         if not self.spec.tasks:

@@ -1,0 +1,108 @@
+"""MJX kinematics (qpjax.kinematics) against MuJoCo's C functions, float64."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+import qpjax
+from qpjax import kinematics
+from qpjax.context import State, body_jacobian
+
+FRAMES = ["link3", "link7", "hand", "tcp", "flange"]
+
+
+@pytest.fixture(scope="module")
+def panda():
+    m = qpjax.models.panda()
+    frames = tuple(kinematics.frame(m, f) for f in FRAMES)
+    dofs, qpos_idx = kinematics.joint_dofs(m, None)
+    mm = mjx.put_model(m)
+    fn = jax.jit(lambda qpos, qvel: kinematics.compute(
+        mm, mjx.make_data(mm).replace(qpos=qpos, qvel=qvel), frames, tuple(dofs), tuple(qpos_idx)))
+    return m, frames, fn
+
+
+def _c_reference(m, qpos, qvel, frames):
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = qpos, qvel
+    mujoco.mj_forward(m, d)
+    out = []
+    for f in frames:
+        jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        if f.kind == "body":
+            mujoco.mj_jacBody(m, d, jacp, jacr, f.id)
+            pos, rot = d.xpos[f.id], d.xmat[f.id].reshape(3, 3)
+        else:
+            mujoco.mj_jacSite(m, d, jacp, jacr, f.id)
+            pos, rot = d.site_xpos[f.id], d.site_xmat[f.id].reshape(3, 3)
+        out.append((pos.copy(), rot.copy(), np.vstack([jacp, jacr])))
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    return out, M, d.qfrc_bias.copy()
+
+
+def test_kinematics_match_mujoco_c(panda):
+    m, frames, fn = panda
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        qpos = rng.uniform(m.jnt_range[:, 0], m.jnt_range[:, 1])
+        qvel = rng.normal(size=m.nv)
+        kin = fn(qpos, qvel)
+        ref, M, bias = _c_reference(m, qpos, qvel, frames)
+        for i, (p, R, J) in enumerate(ref):
+            np.testing.assert_allclose(kin.pos[i], p, atol=1e-9)
+            np.testing.assert_allclose(kin.rot[i], R, atol=1e-9)
+            np.testing.assert_allclose(kin.jac[i], J, atol=1e-9)
+        np.testing.assert_allclose(kin.M, M, atol=1e-9)
+        np.testing.assert_allclose(kin.bias, bias, atol=1e-9)
+        np.testing.assert_allclose(kin.q, qpos)
+        np.testing.assert_allclose(kin.qdot, qvel)
+
+
+def test_jacobians_match_finite_differences_of_poses(panda):
+    """J q̇ equals the derivative of the frame's position and orientation along q̇."""
+    m, frames, fn = panda
+    rng = np.random.default_rng(1)
+    qpos = rng.uniform(m.jnt_range[:, 0], m.jnt_range[:, 1]) * 0.8
+    dq = rng.normal(size=m.nv)
+    eps = 1e-6
+    k0, kp, km = fn(qpos, dq * 0), fn(qpos + eps * dq, dq * 0), fn(qpos - eps * dq, dq * 0)
+    for i in range(len(frames)):
+        v_fd = (kp.pos[i] - km.pos[i]) / (2 * eps)
+        dR = (kp.rot[i] - km.rot[i]) / (2 * eps)
+        W = dR @ np.asarray(k0.rot[i]).T  # = [ω]×
+        w_fd = np.array([W[2, 1], W[0, 2], W[1, 0]])
+        twist = np.asarray(k0.jac[i]) @ dq
+        np.testing.assert_allclose(twist[:3], v_fd, atol=1e-6)
+        np.testing.assert_allclose(twist[3:], w_fd, atol=1e-6)
+
+
+def test_root_and_reference_jacobian(panda):
+    """Relative twist in a reference frame, against C: J_rel = Rᵀ_ref (J_b(p_b) − J_root(p_b))."""
+    m, frames, fn = panda
+    rng = np.random.default_rng(2)
+    qpos = rng.uniform(m.jnt_range[:, 0], m.jnt_range[:, 1])
+    kin = fn(qpos, np.zeros(m.nv))
+    body, root, ref = FRAMES.index("tcp"), FRAMES.index("link3"), FRAMES.index("link7")
+    J = np.asarray(body_jacobian(State(kin, 0.01), body, root, ref))
+    d = mujoco.MjData(m); d.qpos[:] = qpos; mujoco.mj_forward(m, d)
+    p_b = d.site_xpos[frames[body].id]
+    jb, jr = [np.zeros((3, m.nv)) for _ in range(2)], [np.zeros((3, m.nv)) for _ in range(2)]
+    mujoco.mj_jac(m, d, jb[0], jb[1], p_b, frames[body].body)
+    mujoco.mj_jac(m, d, jr[0], jr[1], p_b, frames[root].id)
+    R = d.xmat[frames[ref].id].reshape(3, 3)
+    expected = np.vstack([R.T @ (jb[0] - jr[0]), R.T @ (jb[1] - jr[1])])
+    np.testing.assert_allclose(J, expected, atol=1e-9)
+    # joints above the root (joint1..joint3 move link3) do not enter
+    np.testing.assert_allclose(J[:, :3], 0.0, atol=1e-12)
+
+
+def test_unknown_names_list_valid_ones():
+    m = qpjax.models.arm3()
+    with pytest.raises(ValueError, match="bodies: .*link1.*sites: tip"):
+        kinematics.frame(m, "nope")
+    with pytest.raises(ValueError, match="valid joints: yaw, shoulder, elbow"):
+        kinematics.joint_dofs(m, ["yaw", "knee"])
