@@ -229,6 +229,17 @@ def _solve_level_band(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq, x_p
     return sol.x, residual, valid
 
 
+def _normalize_rows(terms):
+    """Scale each constraint row to unit max-norm (the same set, better conditioned)."""
+    out = []
+    for t in terms:
+        M, v = t
+        norm = jax.lax.stop_gradient(jnp.max(jnp.abs(M), axis=1))
+        scale = jnp.where(norm > 0, 1.0 / jnp.where(norm > 0, norm, 1.0), 1.0)
+        out.append(type(t)(M * scale[:, None], v * scale))
+    return tuple(out)
+
+
 def _cleaned_terms(terms):
     return tuple(type(t)(*[_clean(a) for a in t]) for t in terms)
 
@@ -280,7 +291,7 @@ def solve_hierarchy(
 
     glob_ineq, glob_eq = cast(inequalities), cast(equalities)
     glob_ok = _finite(*[a for t in glob_ineq + glob_eq for a in t])
-    glob_ineq, glob_eq = _cleaned_terms(glob_ineq), _cleaned_terms(glob_eq)
+    glob_ineq, glob_eq = _normalize_rows(_cleaned_terms(glob_ineq)), _normalize_rows(_cleaned_terms(glob_eq))
     solve_level = _solve_level_nullspace if opts.method == "nullspace" else _solve_level_band
 
     fallback = jnp.zeros((n,), dtype) if fallback is None else _clean(jnp.asarray(fallback, dtype))
@@ -291,6 +302,7 @@ def solve_hierarchy(
         lv = _Level(*(cast(group) for group in lv))
         level_ok = glob_ok & _finite(*[a for grp in lv for t in grp for a in t])
         lv = _Level(*(_cleaned_terms(group) for group in lv))
+        lv = lv._replace(inequalities=_normalize_rows(lv.inequalities), equalities=_normalize_rows(lv.equalities))
         x, residual, valid = solve_level(opts, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype)
         conv = residual <= opts.status_tolerance
         ok = level_ok & valid & conv & jnp.all(jnp.isfinite(x))

@@ -8,9 +8,11 @@ For ``F (r, n)``:
 Both are basis-free (an orthonormal null-space basis is not unique and jumps
 under perturbation when the null space has dimension ≥ 2), so their shape is
 static and they are smooth wherever the rank is locally constant. They come
-from one symmetric eigendecomposition ``FᵀF = V diag(λ) Vᵀ``, with
-``λ_i ≤ (rtol σ_max)²`` counted as zero. ``eigh``'s own derivatives are
-undefined for repeated eigenvalues, so :func:`decompose` carries its own JVP:
+from one singular value decomposition ``F = U S Vᵀ`` (not the eigenvalues of
+``FᵀF``, which square the condition number: in float32 that leaked ~1e-3 of a
+lower level into a higher one), with ``σ_i ≤ rtol σ_max`` counted as zero. The
+SVD's own derivatives are undefined for repeated singular values (a null space
+of dimension ≥ 2 always has them), so :func:`decompose` carries its own JVP:
 
     dP   = −F⁺ dF P − (F⁺ dF P)ᵀ
     dF⁺  = −F⁺ dF F⁺ + F⁺F⁺ᵀ dFᵀ (I − F F⁺) + P dFᵀ F⁺ᵀ F⁺
@@ -23,15 +25,16 @@ import jax.numpy as jnp
 
 
 def _primal(F, rtol):
-    gram = F.T @ F
-    lam, V = jnp.linalg.eigh(gram)
-    lam_max = jnp.max(lam)
+    r, n = F.shape
+    k = min(r, n)
+    U, sv, Vt = jnp.linalg.svd(F, full_matrices=True)  # U (r, r), sv (k,), Vt (n, n)
     tiny = jnp.finfo(F.dtype).tiny
-    in_range = lam > jnp.maximum((rtol**2) * lam_max, 1e3 * tiny)
-    N = V * (~in_range)[None, :]
-    inv_lam = jnp.where(in_range, 1.0 / jnp.where(in_range, lam, 1.0), 0.0)
-    pinv = (V * inv_lam[None, :]) @ (V.T @ F.T)
-    return pinv, N @ N.T
+    in_range = sv > jnp.maximum(rtol * sv[0], 1e3 * tiny)
+    Vr = Vt[:k] * in_range[:, None]  # (k, n): rows spanning range(Fᵀ)
+    P = jnp.eye(n, dtype=F.dtype) - Vr.T @ Vr
+    inv_sv = jnp.where(in_range, 1.0 / jnp.where(in_range, sv, 1.0), 0.0)
+    pinv = (Vt[:k].T * inv_sv[None, :]) @ U[:, :k].T
+    return pinv, P
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(1,))

@@ -59,7 +59,7 @@ class SolverOptions:
     """
 
     method: Method = "nullspace"
-    iterations: int = 15
+    iterations: int = 20
     tolerance: float | None = None
     regularization: float = 1e-6
     proximal: float | None = None

@@ -18,8 +18,16 @@ ORDER = (JOINT_VELOCITY, JOINT_FORCE)
 
 @dataclass(frozen=True)
 class Variables:
+    """Blocks of ``x``. ``scales`` gives each block's unit: the physical value is
+    ``scale × x_block`` (e.g. the kinematic-tree controller solves for ``dt τ``, an
+    impulse, so that ``v`` and ``τ`` have comparable magnitudes in the QP)."""
+
     names: tuple[str, ...]
     size: int  # of each block
+    scales: tuple[float, ...] | None = None
+
+    def scale(self, name: str) -> float:
+        return 1.0 if self.scales is None else self.scales[self.names.index(name)]
 
     @property
     def n(self) -> int:
@@ -32,11 +40,13 @@ class Variables:
         return self.names.index(name) * self.size
 
     def assemble(self, blocks: dict, rows: int, dtype) -> jax.Array:
-        """``(rows, n)`` matrix from ``{block name: (rows, size) matrix}``."""
-        parts = [blocks[name] if name in blocks else jnp.zeros((rows, self.size), dtype)
+        """``(rows, n)`` matrix from ``{block name: (rows, size) matrix}``, each matrix
+        acting on the block's physical value."""
+        parts = [blocks[name] * self.scale(name) if name in blocks else jnp.zeros((rows, self.size), dtype)
                  for name in self.names]
         return jnp.concatenate(parts, axis=1)
 
     def get(self, x: jax.Array, name: str) -> jax.Array:
+        """The physical value of block ``name`` in ``x``."""
         o = self.offset(name)
-        return x[o:o + self.size]
+        return self.scale(name) * x[o:o + self.size]

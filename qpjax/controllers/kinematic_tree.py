@@ -107,7 +107,9 @@ class KinematicTreeController(ControllerBase):
                                             for c in self.spec.constraints.values()):
             self.add_constraint("joint_force_limits", JointForceConstraint())
         self._built = True
-        return BuiltKinematicTreeController(self, Variables(names, self.ctx.nc))
+        # the QP solves for dt·τ (an impulse): v and dt·τ ~ M v are of one magnitude
+        scales = tuple(1.0 / self.ctx.dt if v == JOINT_FORCE else 1.0 for v in names)
+        return BuiltKinematicTreeController(self, Variables(names, self.ctx.nc, scales))
 
 
 class BuiltKinematicTreeController:

@@ -1,0 +1,105 @@
+"""Demo: a batch of shipped Panda arms reaching random poses under a 2-level controller.
+
+Level 0: the TCP pose (position and orientation); level 1: a posture; hard
+joint position, velocity and torque limits. The controller's torque command
+(bias included) drives MJX's physics for one second, all arms at once in one
+jitted ``lax.scan``; the tracking error is printed over time.
+
+    python -m qpjax.demo [--batch 16] [--seconds 1.0]
+"""
+
+import argparse
+import time
+
+import qpjax  # noqa: F401  (XLA flags before jax starts)
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from qpjax import constraints, models, rotation, tasks
+
+
+def build_controller(model, iterations=20):
+    ctrl = qpjax.KinematicTreeController(model, dt=float(model.opt.timestep), force_output=True,
+                                         include_bias_force_in_command=True,
+                                         options=qpjax.SolverOptions(iterations=iterations))
+    ctrl.add_task("reach", tasks.BodyPoseTask("tcp"), priority=0)
+    ctrl.add_task("posture", tasks.JointPositionTask(), priority=1, weight=0.1)
+    ctrl.add_constraint("position", constraints.JointPositionConstraint())
+    ctrl.add_constraint("velocity", constraints.JointVelocityConstraint())
+    ctrl.add_constraint("torque", constraints.JointForceConstraint())
+    return ctrl.build()
+
+
+def random_targets(model, batch, rng):
+    """Reachable target poses: the TCP pose at random joint configurations near home."""
+    d = mujoco.MjData(model)
+    tcp = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tcp")
+    pos, quat = np.zeros((batch, 3)), np.zeros((batch, 4))
+    for i in range(batch):
+        d.qpos[:] = model.key_qpos[0] + rng.uniform(-0.35, 0.35, model.nq)
+        mujoco.mj_kinematics(model, d)
+        pos[i] = d.site_xpos[tcp]
+        mujoco.mju_mat2Quat(quat[i], d.site_xmat[tcp])
+    return pos, quat
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--batch", type=int, default=16)
+    ap.add_argument("--seconds", type=float, default=1.0)
+    ap.add_argument("--iterations", type=int, default=20, help="interior-point iterations per level")
+    args = ap.parse_args(argv)
+    model = models.panda()
+    controller = build_controller(model, args.iterations)
+    mm = controller.mjx_model
+    tcp = controller.frames.index(controller.ctx.frames["tcp"])
+    steps = int(round(args.seconds / model.opt.timestep))
+
+    pos, quat = random_targets(model, args.batch, np.random.default_rng(0))
+    params = jax.tree.map(lambda a: jnp.broadcast_to(a, (args.batch,) + a.shape), controller.init_params())
+    params["reach"] = params["reach"]._replace(position=jnp.asarray(pos, jnp.float32),
+                                               orientation=jnp.asarray(quat, jnp.float32))
+    params["posture"] = params["posture"]._replace(
+        target=jnp.broadcast_to(jnp.asarray(model.key_qpos[0], jnp.float32), (args.batch, model.nq)))
+    data = jax.vmap(lambda _: controller.make_data(model.key_qpos[0]))(jnp.arange(args.batch))
+
+    def one_arm(d, p):
+        cmd = controller.solve(p, d)
+        kin = controller.kinematics(d)
+        err_p = jnp.linalg.norm(p["reach"].position - kin.pos[tcp])
+        err_r = jnp.linalg.norm(rotation.log(rotation.quaternion_to_matrix(p["reach"].orientation)
+                                             @ kin.rot[tcp].T))
+        return mjx.step(mm, d.replace(ctrl=cmd.joint_force)), (err_p, err_r, cmd.status)
+
+    def step(d, _):
+        d, out = jax.vmap(one_arm)(d, params)
+        return d, out
+
+    run = jax.jit(lambda d: jax.lax.scan(step, d, None, length=steps)[1])
+    t0 = time.perf_counter()
+    compiled = run.lower(data).compile()
+    t1 = time.perf_counter()
+    err_p, err_r, status = jax.block_until_ready(compiled(data))
+    t2 = time.perf_counter()
+    print(f"qpjax demo: {args.batch} Panda arms, 2-level controller (pose > posture), joint position, "
+          f"velocity and torque limits, {steps} steps of {model.opt.timestep * 1e3:.0f} ms "
+          f"on {jax.devices()[0].platform}")
+    print(f"compile {t1 - t0:.1f} s, run {t2 - t1:.2f} s "
+          f"({(t2 - t1) / (steps * args.batch) * 1e6:.0f} µs per arm-step incl. physics)")
+    print(f"{'t [s]':>6} {'pos err mean [mm]':>18} {'max [mm]':>9} {'rot err mean [rad]':>19} "
+          f"{'max [rad]':>10} {'solved':>7}")
+    err_p, err_r, status = map(np.asarray, (err_p, err_r, status))
+    for k in list(range(0, steps, max(1, steps // 10))) + [steps - 1]:
+        print(f"{k * model.opt.timestep:6.2f} {1e3 * err_p[k].mean():18.2f} {1e3 * err_p[k].max():9.2f} "
+              f"{err_r[k].mean():19.4f} {err_r[k].max():10.4f} "
+              f"{np.mean(status[k] == qpjax.Status.SOLUTION_FOUND):7.0%}")
+    ok = err_p[-1].max() < 1e-3 and err_r[-1].max() < 1e-2
+    print("every arm reached its target pose (< 1 mm, < 0.01 rad)" if ok else "some arms did not reach their target")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
