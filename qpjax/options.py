@@ -45,7 +45,7 @@ class SolverOptions:
             regularizing small diagonal entries only.
         status_tolerance: relative residual (stationarity, feasibility,
             complementarity) under which a level counts as solved. ``None``:
-            1e-6 in float64, 2e-3 in float32.
+            1e-5 in float64, 2e-3 in float32.
         rank_tolerance: singular values of the frozen rows below
             ``rank_tolerance × σ_max`` count as zero (``"nullspace"``).
             ``None``: 1e-7 in float64, 1e-3 in float32.
@@ -92,7 +92,7 @@ class SolverOptions:
             tolerance=self.tolerance,
             regularization=self.regularization,
             proximal=pick(self.proximal, 1e-10, 1e-6),
-            status_tolerance=pick(self.status_tolerance, 1e-6, 2e-3),
+            status_tolerance=pick(self.status_tolerance, 1e-5, 2e-3),
             rank_tolerance=pick(self.rank_tolerance, 1e-7, 1e-3),
             band=pick(self.band, 1e-6, 1e-3),
             gradient_kappa=pick(self.gradient_kappa, 1e-8, 1e-5),

@@ -75,7 +75,11 @@ def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6):
         C = np.vstack([f64(t.C) for t in eq] + frozen_A) if (eq or frozen_A) else np.zeros((0, n))
         d = np.concatenate([f64(t.d) for t in eq] + frozen_b) if (eq or frozen_A) else np.zeros(0)
         C, d = _independent_rows(C, d)
-        x, ok = solve_qp64(H, g, G, h, C, d)
+        if len(C) == n:  # x is fully determined: no interior for an interior-point solver
+            x = np.linalg.solve(C, d)
+            ok = np.all(G @ x - h <= 1e-7 * (1 + np.abs(h)))
+        else:
+            x, ok = solve_qp64(H, g, G, h, C, d)
         if not ok:
             solved.append(False)
             break

@@ -147,7 +147,7 @@ def closed_loop(panda):
                  [("position", C.JointPositionConstraint()), ("velocity", C.JointVelocityConstraint()),
                   ("force", C.JointForceConstraint())],
                  dt=dt, velocity_output=True, force_output=True, include_bias_force_in_command=True,
-                 options=qpjax.SolverOptions(iterations=15))
+                 options=qpjax.SolverOptions())
     mm = c.mjx_model
     tcp = c.frames.index(c.ctx.frames["tcp"])
 
