@@ -44,7 +44,8 @@ def arm_problems(batch, dtype, seed=0):
     G = np.concatenate([eye, -eye, eye, -eye], axis=1)
     h = np.concatenate([vmax, vmax, up, lo], axis=1)
     c = lambda a: jnp.asarray(a, dtype)
-    levels = [[qpjax.LeastSquares(c(J), c(v))], [qpjax.LeastSquares(c(eye), c(q_target))]]
+    w = np.ones(batch)
+    levels = [[qpjax.LeastSquares(c(J), c(v), c(w))], [qpjax.LeastSquares(c(eye), c(q_target), c(w))]]
     return levels, [qpjax.Inequality(c(G), c(h))]
 
 

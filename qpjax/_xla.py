@@ -2,18 +2,28 @@
 
 XLA's CPU fusion emitters make MJX kinematics 30-2000x slower on CPU
 (measured: Panda kinematics at batch 1024, 9.2 s per batch by default,
-4.3 ms with the flag). The flag only affects the CPU backend, so it is
-harmless on GPUs. It must be in ``XLA_FLAGS`` before the XLA backend starts;
-importing :mod:`qpjax` first does that. If jax was imported and used before
-qpjax, set ``XLA_FLAGS=--xla_cpu_use_fusion_emitters=false`` yourself.
+4.3 ms with the flag). The flag only affects the CPU backend. It must be in
+``XLA_FLAGS`` before the XLA backend starts; importing :mod:`qpjax` first does
+that. jaxlib 0.11 no longer knows the flag and aborts on it, so it is set only
+for the jaxlib releases that have it (< 0.11). If jax was imported and used
+before qpjax, set ``XLA_FLAGS=--xla_cpu_use_fusion_emitters=false`` yourself.
 """
 
 import os
+from importlib import metadata
 
 _FLAG = "--xla_cpu_use_fusion_emitters=false"
 
 
+def _jaxlib_knows_flag() -> bool:
+    try:
+        major, minor = (int(p) for p in metadata.version("jaxlib").split(".")[:2])
+    except (metadata.PackageNotFoundError, ValueError):
+        return False
+    return (major, minor) < (0, 11)
+
+
 def ensure_cpu_flags() -> None:
     flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_use_fusion_emitters" not in flags:
+    if "xla_cpu_use_fusion_emitters" not in flags and _jaxlib_knows_flag():
         os.environ["XLA_FLAGS"] = (flags + " " + _FLAG).strip()

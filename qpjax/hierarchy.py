@@ -24,6 +24,7 @@ Freezing (``SolverOptions.method``):
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -244,6 +245,19 @@ def _cleaned_terms(terms):
     return tuple(type(t)(*[_clean(a) for a in t]) for t in terms)
 
 
+def full_precision(fn):
+    """Trace ``fn`` with every matrix product at full float32/float64 precision: on
+    GPUs jax's default lets float32 products run in reduced-precision tensor-core
+    formats, which wrecks the small, ill-conditioned systems of a QP (measured on
+    an H200: 0.1 % of random arm controller solves passed the status check)."""
+    @functools.wraps(fn)
+    def wrapped(*args, **kwargs):
+        with jax.default_matmul_precision("highest"):
+            return fn(*args, **kwargs)
+    return wrapped
+
+
+@full_precision
 def solve_hierarchy(
     levels: Sequence,
     inequalities: Sequence[Inequality] = (),

@@ -38,6 +38,7 @@ from qpjax.constraints.joint import JointForceConstraint
 from qpjax.context import BuildContext, State
 from qpjax.controllers.base import (ControllerBase, as_arrays, check_params, default_params, lower_and_solve,
                                     used_variables)
+from qpjax.hierarchy import full_precision
 from qpjax.options import SolverOptions
 from qpjax.status import Status
 from qpjax.terms import Equality
@@ -147,6 +148,7 @@ class BuiltKinematicTreeController:
         return kinematics.compute(self.mjx_model, data, self.frames, self.ctx.dofs, self.ctx.qpos_idx,
                                   self.need_dynamics)
 
+    @full_precision
     def solve(self, params: dict, data: mjx.Data) -> KinematicTreeCommand:
         """One control step for one robot; pure (jit, vmap and grad it)."""
         check_params(self._defaults, params)
