@@ -56,9 +56,10 @@ def make_qpjax(options):
 def daqp_loop(levels, ineq, count):
     """Level by level with DAQP, as the seed does it (level 1 frozen by equalities)."""
     import daqp
-    J = np.asarray(levels[0][0].A, np.float64); v = np.asarray(levels[0][0].b, np.float64)
-    qt = np.asarray(levels[1][0].b, np.float64)
-    G = np.asarray(ineq[0].G, np.float64); h = np.asarray(ineq[0].h, np.float64)
+    arr = lambda a: np.array(a, np.float64)  # writable copies: daqp takes no read-only buffers
+    J, v = arr(levels[0][0].A), arr(levels[0][0].b)
+    qt = arr(levels[1][0].b)
+    G, h = arr(ineq[0].G), arr(ineq[0].h)
     eps = 1e-6
     out = np.zeros((count, N)); ok = np.zeros(count, bool)
 

@@ -14,9 +14,11 @@ from qpjax.priority import Priority, TaskWeight  # noqa: E402
 from qpjax.status import Status  # noqa: E402
 from qpjax.terms import Equality, Inequality, LeastSquares, Linear  # noqa: E402
 from qpjax import constraints, models, rotation, tasks  # noqa: E402
-from qpjax.controllers import KinematicTreeCommand, KinematicTreeController  # noqa: E402
+from qpjax.controllers import AUVCommand, AUVController, KinematicTreeCommand, KinematicTreeController  # noqa: E402
 
 __all__ = [
+    "AUVCommand",
+    "AUVController",
     "KinematicTreeCommand",
     "KinematicTreeController",
     "constraints",

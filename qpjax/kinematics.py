@@ -119,3 +119,50 @@ def compute(m: mjx.Model, d: mjx.Data, frames: tuple[Frame, ...], dofs: tuple[in
     stack = lambda xs, shape: jnp.stack(xs) if xs else jnp.zeros((0,) + shape, d.qpos.dtype)
     return Kinematics(stack(pos, (3,)), stack(rot, (3, 3)), stack(jac, (6, nc)), M, bias,
                       d.qpos[np.asarray(qpos_idx)], d.qvel[dofs])
+
+
+class VehicleKinematics(NamedTuple):
+    """What the AUV controller reads from MJX (one vehicle).
+
+    Attributes:
+        pos, rot: ``(F, 3)``, ``(F, 3, 3)`` world poses of the registered frames.
+        twist: ``(6,)`` the vehicle body's ``[v; ω]`` (origin velocity), world frame.
+        B: ``(6, nt)`` actuation matrix in the body frame: column ``i`` is the
+            wrench ``[f; τ]`` about the body origin per unit command of thruster
+            ``i``, ``[R g_f; p × R g_f + R g_τ]`` with ``R`` the site's rotation
+            relative to the body, ``p`` its position, ``g`` the actuator's gear
+            (``[0 0 1 0 0 0]``: thrust along the site's z-axis, ``[d_i; p_i × d_i]``).
+        f_prev: ``(nt,)`` the thrusters' current commands (``data.ctrl``).
+    """
+
+    pos: jax.Array
+    rot: jax.Array
+    twist: jax.Array
+    B: jax.Array
+    f_prev: jax.Array
+
+
+def compute_vehicle(m: mjx.Model, d: mjx.Data, frames: tuple[Frame, ...], body: int, dof: int,
+                    sites: tuple[int, ...], actuators: tuple[int, ...], gears: np.ndarray) -> VehicleKinematics:
+    """Vehicle kinematics; ``body`` has a free joint whose dofs start at ``dof``."""
+    d = mjx.kinematics(m, d)
+    dtype = d.qpos.dtype
+    pos, rot = [], []
+    for f in frames:
+        if f.kind == "world":
+            pos.append(jnp.zeros(3, dtype)); rot.append(jnp.eye(3, dtype=dtype))
+        elif f.kind == "body":
+            pos.append(d.xpos[f.id]); rot.append(d.xmat[f.id].reshape(3, 3))
+        else:
+            pos.append(d.site_xpos[f.id]); rot.append(d.site_xmat[f.id].reshape(3, 3))
+    R_b, p_b = d.xmat[body].reshape(3, 3), d.xpos[body]
+    sites = np.asarray(sites)
+    R_s = R_b.T @ d.site_xmat[sites].reshape(-1, 3, 3)  # (nt, 3, 3) site in body
+    p_s = (d.site_xpos[sites] - p_b) @ R_b  # (nt, 3) in body
+    g = jnp.asarray(gears, dtype)
+    force = jnp.einsum("tij,tj->ti", R_s, g[:, :3])
+    torque = jnp.cross(p_s, force) + jnp.einsum("tij,tj->ti", R_s, g[:, 3:])
+    B = jnp.concatenate([force, torque], axis=1).T
+    qv = d.qvel[dof:dof + 6]
+    twist = jnp.concatenate([qv[:3], R_b @ qv[3:]])  # free joint: linear in world, angular in body
+    return VehicleKinematics(jnp.stack(pos), jnp.stack(rot), twist, B, d.ctrl[np.asarray(actuators)])

@@ -2,10 +2,12 @@
 
 from qpjax.constraints.base import UNBOUNDED, Constraint, ConstraintRows
 from qpjax.constraints.body import BodyVelocityConstraint
+from qpjax.constraints.thrust import ThrustLimitConstraint, ThrustRateConstraint
 from qpjax.constraints.joint import (JointAccelerationConstraint, JointForceConstraint, JointPositionConstraint,
                                      JointVelocityConstraint)
 
 __all__ = [
     "BodyVelocityConstraint", "Constraint", "ConstraintRows", "JointAccelerationConstraint",
-    "JointForceConstraint", "JointPositionConstraint", "JointVelocityConstraint", "UNBOUNDED",
+    "JointForceConstraint", "JointPositionConstraint", "JointVelocityConstraint", "ThrustLimitConstraint",
+    "ThrustRateConstraint", "UNBOUNDED",
 ]

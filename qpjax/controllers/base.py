@@ -144,7 +144,7 @@ def lower_and_solve(spec: ControllerSpec, variables: Variables, params: dict, st
     """Lower every task and constraint and solve the hierarchy.
 
     Returns ``(HierarchySolution, level_priorities)``."""
-    dtype = state.kin.q.dtype
+    dtype = state.kin.pos.dtype
     prioritized = []
     for name, entry in spec.tasks.items():
         for term in entry.task.terms(params[name], state):

@@ -6,10 +6,12 @@ from qpjax.tasks.base import Task, TaskTerm
 from qpjax.tasks.body import (BodyAccelerationTask, BodyForceTask, BodyOrientationTask, BodyPoseTask,
                               BodyPositionTask, BodyVelocityTask)
 from qpjax.tasks.generic import GenericTask
+from qpjax.tasks.vehicle import LeastThrustTask, VehicleForceTask, VehiclePoseTask, VehicleVelocityTask
 from qpjax.tasks.joint import JointAccelerationTask, JointForceTask, JointPositionTask, JointVelocityTask
 
 __all__ = [
     "BodyAccelerationTask", "BodyForceTask", "BodyOrientationTask", "BodyPoseTask", "BodyPositionTask",
     "BodyVelocityTask", "GenericTask", "JointAccelerationTask", "JointForceTask", "JointPositionTask",
-    "JointVelocityTask", "Task", "TaskTerm",
+    "JointVelocityTask", "LeastThrustTask", "Task", "TaskTerm", "VehicleForceTask", "VehiclePoseTask",
+    "VehicleVelocityTask",
 ]

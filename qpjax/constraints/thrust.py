@@ -1,0 +1,65 @@
+"""Thruster constraints of the AUV controller."""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from qpjax.constraints.base import Constraint, ConstraintRows
+from qpjax.variables import JOINT_FORCE
+
+
+class ThrustLimitParams(NamedTuple):
+    lower: jax.Array  # (nt,)
+    upper: jax.Array  # (nt,)
+
+
+class ThrustRateParams(NamedTuple):
+    maximum: jax.Array  # (nt,) per second
+
+
+class ThrustLimitConstraint(Constraint):
+    """``f_min ≤ f ≤ f_max`` per thruster; defaults: the actuators' ``ctrlrange``
+    (asymmetric forward/reverse limits welcome)."""
+
+    variables = (JOINT_FORCE,)
+
+    def bind(self, ctx):
+        m = ctx.model
+        acts = np.asarray(ctx.actuators)
+        if not np.all(m.actuator_ctrllimited[acts]):
+            free = [ctx.thrusters[i] for i, a in enumerate(acts) if not m.actuator_ctrllimited[a]]
+            raise ValueError(f"ThrustLimitConstraint: thrusters {', '.join(free)} have no ctrlrange; "
+                             "give them one in the model")
+
+    def default_params(self, ctx):
+        r = ctx.model.actuator_ctrlrange[np.asarray(ctx.actuators)]
+        return ThrustLimitParams(r[:, 0].copy(), r[:, 1].copy())
+
+    def rows(self, params, state):
+        nt = state.kin.B.shape[1]
+        eye = jnp.eye(nt, dtype=state.kin.B.dtype)
+        return ConstraintRows({JOINT_FORCE: jnp.concatenate([eye, -eye])},
+                              jnp.concatenate([params.upper, -params.lower]))
+
+
+class ThrustRateConstraint(Constraint):
+    """``|f − f_prev| ≤ dt r_max``. The previous thrust is the state's: the
+    thrusters' current ``data.ctrl`` (the command applied last period), so the
+    constraint needs nothing beyond ``mjx.Data``."""
+
+    variables = (JOINT_FORCE,)
+
+    def __init__(self, max_rate=200.0):
+        self.max_rate = max_rate
+
+    def default_params(self, ctx):
+        return ThrustRateParams(np.asarray(self.max_rate, np.float64) * np.ones(ctx.nt))
+
+    def rows(self, params, state):
+        nt = state.kin.B.shape[1]
+        eye = jnp.eye(nt, dtype=state.kin.B.dtype)
+        step = state.dt * params.maximum
+        f0 = state.kin.f_prev
+        return ConstraintRows({JOINT_FORCE: jnp.concatenate([eye, -eye])}, jnp.concatenate([step + f0, step - f0]))

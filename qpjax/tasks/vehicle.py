@@ -1,0 +1,179 @@
+"""Vehicle tasks of the AUV controller: wrenches made by thrusters (DESIGN §4).
+
+The variable is ``joint_force`` ``f``, one command per thruster. ``B (6, nt)`` is
+the actuation matrix in the vehicle body frame (:class:`qpjax.kinematics.
+VehicleKinematics`); in a reference frame with rotation ``R`` (body to
+reference) it is ``blockdiag(R, R) B``, and a task's selection ``S`` picks rows
+of that wrench. The AUV controller lowers ``BodyForceTask``, ``BodyVelocityTask``
+and ``BodyPoseTask`` of the vehicle body to these classes; they can also be
+used directly.
+"""
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from qpjax import rotation
+from qpjax.kinematics import VehicleKinematics
+from qpjax.tasks.base import Task, TaskTerm, selected
+from qpjax.variables import JOINT_FORCE
+
+
+class VehicleState(NamedTuple):
+    kin: VehicleKinematics
+    dt: float
+
+
+class VehicleForceParams(NamedTuple):
+    target: jax.Array  # (6,) wrench [f; τ] in the reference frame
+    weight: jax.Array
+    selection: jax.Array  # (6,)
+
+
+class VehicleVelocityParams(NamedTuple):
+    target: jax.Array  # (6,) twist [v; ω] in the reference frame
+    gain: jax.Array  # () or (6,): wrench per unit velocity error
+    linear_damping: jax.Array  # (6,) drag feed-forward D₁ v*
+    quadratic_damping: jax.Array  # (6,) drag feed-forward D₂ |v*| v*
+    weight: jax.Array
+    selection: jax.Array  # (6,)
+
+
+class VehiclePoseParams(NamedTuple):
+    position: jax.Array  # (3,) target position, world
+    orientation: jax.Array  # (4,) target quaternion [w, x, y, z], world
+    stiffness: jax.Array  # () or (6,) K_p
+    damping: jax.Array  # () or (6,) K_d
+    feedforward: jax.Array  # (6,) wrench added to the PD's, reference frame
+    weight: jax.Array
+    selection: jax.Array  # (6,)
+
+
+class LeastThrustParams(NamedTuple):
+    weight: jax.Array
+
+
+@dataclass
+class VehicleContext:
+    """Static facts about the vehicle (see :class:`qpjax.AUVController`)."""
+
+    model: object
+    dt: float
+    body: int
+    dof: int
+    thrusters: tuple[str, ...]
+    actuators: tuple[int, ...]
+    sites: tuple[int, ...]
+    gears: np.ndarray
+    frames: dict
+
+    @property
+    def nt(self) -> int:
+        return len(self.thrusters)
+
+    def frame(self, name: str) -> int:
+        from qpjax import kinematics
+        if name not in self.frames:
+            self.frames[name] = kinematics.frame(self.model, name)
+        return list(self.frames).index(name)
+
+
+def _block_rotate(R, M):
+    """``blockdiag(R, R) M`` for ``M (6, k)`` or ``(6,)``."""
+    return jnp.concatenate([R @ M[:3], R @ M[3:]], axis=0)
+
+
+class _VehicleTask(Task):
+    variables = (JOINT_FORCE,)
+
+    def __init__(self, body: str, reference: str = "world"):
+        self.body, self.reference = body, reference
+
+    def bind(self, ctx: VehicleContext):
+        name = _body_name(ctx)
+        if self.body != name:
+            raise ValueError(f"{type(self).__name__} must target the vehicle body {name!r}, got {self.body!r}")
+        self._body, self._ref = ctx.frame(self.body), ctx.frame(self.reference)
+
+    def body_to_reference(self, state):
+        k = state.kin
+        return k.rot[self._ref].T @ k.rot[self._body]
+
+    def actuation(self, state):
+        """``(6, nt)`` actuation matrix in the reference frame."""
+        return _block_rotate(self.body_to_reference(state), state.kin.B)
+
+    def twist_in_reference(self, state):
+        return _block_rotate(state.kin.rot[self._ref].T, state.kin.twist)
+
+
+def _body_name(ctx):
+    import mujoco
+    return mujoco.mj_id2name(ctx.model, mujoco.mjtObj.mjOBJ_BODY, ctx.body)
+
+
+class VehicleForceTask(_VehicleTask):
+    """``‖S (B_ref f − F*)‖²``: the thrusters make the wrench ``F*``."""
+
+    def default_params(self, ctx):
+        return VehicleForceParams(np.zeros(6), np.asarray(1.0), np.ones(6))
+
+    def terms(self, params, state):
+        A, b = selected(self.actuation(state), params.target, params.selection)
+        return [TaskTerm(0, {JOINT_FORCE: A}, b, params.weight)]
+
+
+class VehicleVelocityTask(_VehicleTask):
+    """Velocity through a gain to a wrench: ``F* = K (v* − v) + D₁ v* + D₂ |v*| v*``,
+    all in the reference frame (e.g. ``reference="hull"`` for surge and yaw)."""
+
+    def default_params(self, ctx):
+        return VehicleVelocityParams(np.zeros(6), np.asarray(20.0), np.zeros(6), np.zeros(6), np.asarray(1.0),
+                                     np.ones(6))
+
+    def terms(self, params, state):
+        v = self.twist_in_reference(state)
+        t = params.target
+        F = params.gain * (t - v) + params.linear_damping * t + params.quadratic_damping * jnp.abs(t) * t
+        A, b = selected(self.actuation(state), F, params.selection)
+        return [TaskTerm(0, {JOINT_FORCE: A}, b, params.weight)]
+
+
+class VehiclePoseTask(_VehicleTask):
+    """Pose through a PD to a wrench: ``F* = K_p [p* − p; log(R* Rᵀ)] − K_d [v; ω] + F_ff``,
+    errors and twist in the world, the wrench rows read in the reference frame."""
+
+    def default_params(self, ctx):
+        import mujoco
+        d = mujoco.MjData(ctx.model)
+        mujoco.mj_kinematics(ctx.model, d)
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, d.xmat[ctx.body])
+        return VehiclePoseParams(d.xpos[ctx.body].copy(), quat, np.asarray(60.0), np.asarray(40.0), np.zeros(6),
+                                 np.asarray(1.0), np.ones(6))
+
+    def terms(self, params, state):
+        k = state.kin
+        e = jnp.concatenate([params.position - k.pos[self._body],
+                             rotation.log(rotation.quaternion_to_matrix(params.orientation) @ k.rot[self._body].T)])
+        F_world = params.stiffness * e - params.damping * k.twist
+        F = _block_rotate(k.rot[self._ref].T, F_world) + params.feedforward
+        A, b = selected(self.actuation(state), F, params.selection)
+        return [TaskTerm(0, {JOINT_FORCE: A}, b, params.weight)]
+
+
+class LeastThrustTask(Task):
+    """``‖f‖²``: the least thrust, for the lowest level."""
+
+    variables = (JOINT_FORCE,)
+
+    def default_params(self, ctx):
+        return LeastThrustParams(np.asarray(1.0))
+
+    def terms(self, params, state):
+        nt = state.kin.B.shape[1]
+        dtype = state.kin.B.dtype
+        return [TaskTerm(0, {JOINT_FORCE: jnp.eye(nt, dtype=dtype)}, jnp.zeros(nt, dtype), params.weight)]
