@@ -154,6 +154,17 @@ def _regularize(Q, opts: ResolvedOptions):
     return Q + jnp.diag(jnp.where(diag < eps, eps, 0.0).astype(Q.dtype))
 
 
+def _normalize_cost(Q, q):
+    """Divide a level's cost by ``σ = max(max Q_jj, max |q_j|)``: the argmin is the
+    same, the interior point's multipliers become O(1) (constraint rows have unit
+    norm), so ``H = Q + Gᵀ diag(z/s) G`` stays factorable, and the proximal
+    ``ρ`` is relative to the level's scale. (A saturated 600 N wrench target gave
+    NaN without it.)"""
+    sigma = jax.lax.stop_gradient(jnp.maximum(jnp.max(jnp.abs(jnp.diagonal(Q))), jnp.max(jnp.abs(q))))
+    sigma = jnp.where(jnp.isfinite(sigma) & (sigma > 0), sigma, 1.0)
+    return Q / sigma, q / sigma
+
+
 def _cost_matrices(lv: _Level, n, dtype):
     """``H = 2 Σ Aᵀ W A``, ``g = −2 Σ Aᵀ W b + Σ c``, and the terms' validity."""
     H = jnp.zeros((n, n), dtype)
@@ -205,6 +216,7 @@ def _solve_level_nullspace(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq
     G = G_x if G_map is None else G_x @ P
     h = h_x - G_x @ x_base
     C, d = jnp.zeros((0, n), dtype), jnp.zeros((0,), dtype)
+    Q, q = _normalize_cost(Q, q)
     sol = solve_qp(Q, q, G, h, C, d, iterations=opts.iterations, tolerance=opts.tolerance,
                    kappa=opts.gradient_kappa, proximal=opts.proximal)
     x = x_base + (sol.x if G_map is None else P @ sol.x)
@@ -224,6 +236,7 @@ def _solve_level_band(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq, x_p
     eq = list(glob_eq) + list(lv.equalities)
     C = _stack([e.C for e in eq], n, dtype)
     d = _cat([e.d for e in eq], dtype)
+    Q, g = _normalize_cost(Q, g)
     sol = solve_qp(Q, g, G, h, C, d, iterations=opts.iterations, tolerance=opts.tolerance,
                    kappa=opts.gradient_kappa, proximal=opts.proximal)
     residual = kkt_residual(Q, g, G, h, C, d, sol)

@@ -176,7 +176,8 @@ def test_station_keeping_in_a_current():
     ctrl.add_constraint("rate", C.ThrustRateConstraint(max_rate=400.0))
     c = ctrl.build()
     p = c.init_params()
-    p["station"] = p["station"]._replace(stiffness=jnp.asarray(200.0), damping=jnp.asarray(80.0))
+    kp, kd = np.asarray(p["station"].stiffness), np.asarray(p["station"].damping)
+    p["station"] = p["station"]._replace(stiffness=jnp.asarray(kp * 16.0), damping=jnp.asarray(kd * 4.0))  # ω = 8
     steps = 1000  # 20 s
     qpos, qvel, status, f = map(np.asarray, _rollout(c, p, c.make_data(), steps, 2))
     assert np.all(status == qpjax.Status.SOLUTION_FOUND)
@@ -201,7 +202,7 @@ def test_moving_thrusters_reach_surge_and_yaw_rate():
     p["depth"] = p["depth"]._replace(selection=jnp.array([0, 0, 1, 0, 1, 0.0]))  # depth and pitch
     # surge drag fed forward, ½ ρ A |v| v: the inertia boxes of hull (0.19 x 0.19 m), pods and buoyancy
     # body give A ≈ 0.072 m², so D₂ ≈ 36
-    p["motion"] = p["motion"]._replace(target=jnp.array([0.5, 0, 0, 0, 0, 0.2]), gain=jnp.asarray(60.0),
+    p["motion"] = p["motion"]._replace(target=jnp.array([0.5, 0, 0, 0, 0, 0.2]), gain=p["motion"].gain * 3.0,
                                        quadratic_damping=jnp.array([36.0, 0, 0, 0, 0, 0]),
                                        selection=jnp.array([1, 0, 0, 0, 0, 1.0]))
     d = c.make_data()

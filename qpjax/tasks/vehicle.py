@@ -35,7 +35,7 @@ class VehicleForceParams(NamedTuple):
 
 class VehicleVelocityParams(NamedTuple):
     target: jax.Array  # (6,) twist [v; ω] in the reference frame
-    gain: jax.Array  # () or (6,): wrench per unit velocity error
+    gain: jax.Array  # (6,): wrench per unit velocity error; default 2 M (mass, inertia)
     linear_damping: jax.Array  # (6,) drag feed-forward D₁ v*
     quadratic_damping: jax.Array  # (6,) drag feed-forward D₂ |v*| v*
     weight: jax.Array
@@ -45,8 +45,8 @@ class VehicleVelocityParams(NamedTuple):
 class VehiclePoseParams(NamedTuple):
     position: jax.Array  # (3,) target position, world
     orientation: jax.Array  # (4,) target quaternion [w, x, y, z], world
-    stiffness: jax.Array  # () or (6,) K_p
-    damping: jax.Array  # () or (6,) K_d
+    stiffness: jax.Array  # (6,) K_p; default M ω² (ω = 2 rad/s) from the vehicle's mass and inertia
+    damping: jax.Array  # (6,) K_d; default 2 M ω (critical damping)
     feedforward: jax.Array  # (6,) wrench added to the PD's, reference frame
     weight: jax.Array
     selection: jax.Array  # (6,)
@@ -79,6 +79,17 @@ class VehicleContext:
         if name not in self.frames:
             self.frames[name] = kinematics.frame(self.model, name)
         return list(self.frames).index(name)
+
+
+def _rigid_body_gains(ctx, omega: float, zeta: float = 1.0):
+    """Per-axis PD gains from the vehicle's mass and inertia: natural frequency
+    ``omega`` (rad/s) and damping ratio ``zeta`` on every axis, i.e.
+    ``K_p = M ω²``, ``K_d = 2 ζ M ω`` with ``M = diag(m, m, m, I_x, I_y, I_z)``."""
+    m = ctx.model
+    mass = float(m.body_subtreemass[ctx.body])
+    inertia = np.asarray(m.body_inertia[ctx.body], np.float64)
+    M = np.concatenate([np.full(3, mass), inertia])
+    return M * omega**2, 2 * zeta * M * omega
 
 
 def _block_rotate(R, M):
@@ -131,8 +142,9 @@ class VehicleVelocityTask(_VehicleTask):
     all in the reference frame (e.g. ``reference="hull"`` for surge and yaw)."""
 
     def default_params(self, ctx):
-        return VehicleVelocityParams(np.zeros(6), np.asarray(20.0), np.zeros(6), np.zeros(6), np.asarray(1.0),
-                                     np.ones(6))
+        """Gain: ``2 M`` per axis (a first-order response of time constant 0.5 s)."""
+        _, kd = _rigid_body_gains(ctx, omega=1.0)
+        return VehicleVelocityParams(np.zeros(6), kd, np.zeros(6), np.zeros(6), np.asarray(1.0), np.ones(6))
 
     def terms(self, params, state):
         v = self.twist_in_reference(state)
@@ -152,8 +164,8 @@ class VehiclePoseTask(_VehicleTask):
         mujoco.mj_kinematics(ctx.model, d)
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, d.xmat[ctx.body])
-        return VehiclePoseParams(d.xpos[ctx.body].copy(), quat, np.asarray(60.0), np.asarray(40.0), np.zeros(6),
-                                 np.asarray(1.0), np.ones(6))
+        kp, kd = _rigid_body_gains(ctx, omega=2.0)  # critically damped, 2 rad/s on every axis
+        return VehiclePoseParams(d.xpos[ctx.body].copy(), quat, kp, kd, np.zeros(6), np.asarray(1.0), np.ones(6))
 
     def terms(self, params, state):
         k = state.kin
