@@ -193,7 +193,7 @@ def test_moving_thrusters_reach_surge_and_yaw_rate():
     m = qpjax.models.load("azimuth_auv")
     thrusters = ["pod_left", "pod_right", "tunnel", "vertical_bow", "vertical_stern"]
     ctrl = qpjax.AUVController(m, vehicle="hull", thrusters=thrusters, dt=0.02)
-    ctrl.add_task("depth", T.BodyPoseTask("hull"), priority=0)
+    ctrl.add_task("depth", T.BodyPoseTask("hull", reference="hull"), priority=0)  # heave and pitch rows in the body frame
     ctrl.add_task("motion", T.BodyVelocityTask("hull", reference="hull"), priority=1)
     ctrl.add_task("least", T.LeastThrustTask(), priority=2, weight=1e-3)
     ctrl.add_constraint("limits", C.ThrustLimitConstraint())
@@ -202,7 +202,8 @@ def test_moving_thrusters_reach_surge_and_yaw_rate():
     p["depth"] = p["depth"]._replace(selection=jnp.array([0, 0, 1, 0, 1, 0.0]))  # depth and pitch
     # surge drag fed forward, ½ ρ A |v| v: the inertia boxes of hull (0.19 x 0.19 m), pods and buoyancy
     # body give A ≈ 0.072 m², so D₂ ≈ 36
-    p["motion"] = p["motion"]._replace(target=jnp.array([0.5, 0, 0, 0, 0, 0.2]), gain=p["motion"].gain * 3.0,
+    # a P velocity loop: a stiff gain keeps the steady error of the unmodelled drag small
+    p["motion"] = p["motion"]._replace(target=jnp.array([0.5, 0, 0, 0, 0, 0.2]), gain=jnp.full(6, 60.0),
                                        quadratic_damping=jnp.array([36.0, 0, 0, 0, 0, 0]),
                                        selection=jnp.array([1, 0, 0, 0, 0, 1.0]))
     d = c.make_data()

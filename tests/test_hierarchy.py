@@ -289,3 +289,18 @@ def test_gradients_match_finite_differences(method):
     sol_status = jax.jit(lambda a: fun(a))(args)
     assert np.isfinite(sol_status)
     _fd_check(jax.jit(fun), args, rtol=0.05 if method == "nullspace" else 0.1)
+
+
+def test_tolerance_mode_reports_convergence():
+    """Tolerance mode stops on qpax's test and reports convergence per level; too
+    few fixed iterations are reported as not converged (and not solved)."""
+    levels, ineq, eq = random_hierarchy(0, 11)
+    ref, _ = reference_hierarchy(levels, ineq, eq)
+    tol = jax.jit(lambda lv, iq, e: qpjax.solve_hierarchy(lv, iq, e, options=qpjax.SolverOptions(
+        tolerance=1e-6, iterations=60)))(levels, ineq, eq)
+    assert bool(np.all(tol.converged)) and int(tol.status) == qpjax.Status.SOLUTION_FOUND
+    c_ref = qpjax.level_costs(levels, ref[-1])
+    np.testing.assert_allclose(qpjax.level_costs(levels, tol.x), c_ref, rtol=1e-4, atol=1e-4)
+    few = jax.jit(lambda lv, iq, e: qpjax.solve_hierarchy(lv, iq, e, options=qpjax.SolverOptions(
+        iterations=2)))(levels, ineq, eq)
+    assert not bool(np.all(few.converged)) and int(few.status) != qpjax.Status.SOLUTION_FOUND
