@@ -13,8 +13,22 @@ from qpjax.kinematics import Frame, Kinematics
 from qpjax.rotation import skew
 
 
+class FrameRegistry:
+    """Frames (bodies, sites, the world) that tasks and constraints ask for, by name,
+    in a static order: a frame's index into the kinematics' ``pos``/``rot`` arrays."""
+
+    model: mujoco.MjModel
+    frames: dict
+
+    def frame(self, name: str) -> int:
+        """Index of a frame; registers it on first use."""
+        if name not in self.frames:
+            self.frames[name] = kinematics.frame(self.model, name)
+        return list(self.frames).index(name)
+
+
 @dataclass
-class BuildContext:
+class BuildContext(FrameRegistry):
     """Static facts about the robot, shared by every task and constraint of a controller.
 
     Attributes:
@@ -35,12 +49,6 @@ class BuildContext:
     @property
     def nc(self) -> int:
         return len(self.dofs)
-
-    def frame(self, name: str) -> int:
-        """Index of a frame in :attr:`State.kin`'s arrays; registers it on first use."""
-        if name not in self.frames:
-            self.frames[name] = kinematics.frame(self.model, name)
-        return list(self.frames).index(name)
 
     def joint_subset(self, joints) -> np.ndarray:
         """Indices into the controlled joints of a subset given by name (None: all)."""

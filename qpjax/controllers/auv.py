@@ -31,7 +31,7 @@ from mujoco import mjx
 
 from qpjax import kinematics
 from qpjax.controllers.base import (ControllerBase, as_arrays, check_params, default_params, lower_and_solve,
-                                    used_variables)
+                                    make_data, used_variables)
 from qpjax.hierarchy import full_precision
 from qpjax.options import SolverOptions
 from qpjax.status import Status
@@ -141,12 +141,8 @@ class BuiltAUVController:
         return as_arrays(self._defaults, dtype)
 
     def make_data(self, qpos=None, qvel=None) -> mjx.Data:
-        d = mjx.make_data(self.mjx_model)
-        if qpos is not None:
-            d = d.replace(qpos=jnp.asarray(qpos, d.qpos.dtype))
-        if qvel is not None:
-            d = d.replace(qvel=jnp.asarray(qvel, d.qvel.dtype))
-        return d
+        """An ``mjx.Data`` of this model with ``qpos``/``qvel`` set (defaults: ``qpos0``, 0)."""
+        return make_data(self.mjx_model, qpos, qvel)
 
     def kinematics(self, data: mjx.Data) -> kinematics.VehicleKinematics:
         c = self.ctx

@@ -134,6 +134,17 @@ def default_params(spec: ControllerSpec, ctx) -> dict:
     return params
 
 
+def make_data(mjx_model, qpos=None, qvel=None):
+    """An ``mjx.Data`` of ``mjx_model`` with ``qpos``/``qvel`` set (defaults: ``qpos0``, 0)."""
+    from mujoco import mjx
+    d = mjx.make_data(mjx_model)
+    if qpos is not None:
+        d = d.replace(qpos=jnp.asarray(qpos, d.qpos.dtype))
+    if qvel is not None:
+        d = d.replace(qvel=jnp.asarray(qvel, d.qvel.dtype))
+    return d
+
+
 def as_arrays(params: dict, dtype=None) -> dict:
     dtype = dtype or jnp.zeros(()).dtype  # float32, or float64 under jax_enable_x64
     return jax.tree.map(lambda a: jnp.asarray(a, dtype), params)

@@ -37,7 +37,7 @@ from qpjax import kinematics
 from qpjax.constraints.joint import JointForceConstraint
 from qpjax.context import BuildContext, State
 from qpjax.controllers.base import (ControllerBase, as_arrays, check_params, default_params, lower_and_solve,
-                                    used_variables)
+                                    make_data, used_variables)
 from qpjax.hierarchy import full_precision
 from qpjax.options import SolverOptions
 from qpjax.status import Status
@@ -137,12 +137,7 @@ class BuiltKinematicTreeController:
 
     def make_data(self, qpos=None, qvel=None) -> mjx.Data:
         """An ``mjx.Data`` of this model with ``qpos``/``qvel`` set (defaults: ``qpos0``, 0)."""
-        d = mjx.make_data(self.mjx_model)
-        if qpos is not None:
-            d = d.replace(qpos=jnp.asarray(qpos, d.qpos.dtype))
-        if qvel is not None:
-            d = d.replace(qvel=jnp.asarray(qvel, d.qvel.dtype))
-        return d
+        return make_data(self.mjx_model, qpos, qvel)
 
     def kinematics(self, data: mjx.Data) -> kinematics.Kinematics:
         return kinematics.compute(self.mjx_model, data, self.frames, self.ctx.dofs, self.ctx.qpos_idx,

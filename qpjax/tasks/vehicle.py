@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from qpjax import rotation
+from qpjax.context import FrameRegistry
 from qpjax.kinematics import VehicleKinematics
 from qpjax.tasks.base import Task, TaskTerm, selected
 from qpjax.variables import JOINT_FORCE
@@ -57,7 +58,7 @@ class LeastThrustParams(NamedTuple):
 
 
 @dataclass
-class VehicleContext:
+class VehicleContext(FrameRegistry):
     """Static facts about the vehicle (see :class:`qpjax.AUVController`)."""
 
     model: object
@@ -73,12 +74,6 @@ class VehicleContext:
     @property
     def nt(self) -> int:
         return len(self.thrusters)
-
-    def frame(self, name: str) -> int:
-        from qpjax import kinematics
-        if name not in self.frames:
-            self.frames[name] = kinematics.frame(self.model, name)
-        return list(self.frames).index(name)
 
 
 def _rigid_body_gains(ctx, omega: float, zeta: float = 1.0):
