@@ -23,6 +23,7 @@ __all__ = [
     "KinematicTreeController",
     "constraints",
     "models",
+    "rotation",
     "tasks",
     "Equality",
     "HierarchySolution",

@@ -34,7 +34,7 @@ import numpy as np
 
 from qpjax import nullspace
 from qpjax.options import ResolvedOptions, SolverOptions
-from qpjax.qp import QPSolution, kkt_residual, solve_qp
+from qpjax.qp import kkt_residual, solve_qp
 from qpjax.status import Status
 from qpjax.terms import Equality, Inequality, LeastSquares, Linear
 

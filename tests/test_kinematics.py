@@ -1,7 +1,6 @@
 """MJX kinematics (qpjax.kinematics) against MuJoCo's C functions, float64."""
 
 import jax
-import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest

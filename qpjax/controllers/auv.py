@@ -155,7 +155,7 @@ class BuiltAUVController:
         check_params(self._defaults, params)
         kin = self.kinematics(data)
         params = jax.tree.map(lambda a: jnp.asarray(a, kin.B.dtype), params)
-        sol, _ = lower_and_solve(self.spec, self.variables, params, VehicleState(kin, self.ctx.dt), self.options)
+        sol = lower_and_solve(self.spec, self.variables, params, VehicleState(kin, self.ctx.dt), self.options)
         f = jnp.where(sol.status != Status.NO_SOLUTION, self.variables.get(sol.x, JOINT_FORCE), 0.0)
         return AUVCommand(f, sol.status, sol.levels_solved, sol.level_solved)
 

@@ -8,7 +8,7 @@ A controller subclass decides the variables, the kinematics it computes from
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -152,9 +152,7 @@ def as_arrays(params: dict, dtype=None) -> dict:
 
 def lower_and_solve(spec: ControllerSpec, variables: Variables, params: dict, state, options: SolverOptions,
                     equalities=()):
-    """Lower every task and constraint and solve the hierarchy.
-
-    Returns ``(HierarchySolution, level_priorities)``."""
+    """Lower every task and constraint and solve the hierarchy (a HierarchySolution)."""
     dtype = state.kin.pos.dtype
     prioritized = []
     for name, entry in spec.tasks.items():
@@ -165,7 +163,6 @@ def lower_and_solve(spec: ControllerSpec, variables: Variables, params: dict, st
             prioritized.append((prio, LeastSquares(A, term.b, term.weight)))
     if not prioritized:
         raise ValueError("the controller has no task")
-    priorities = sorted({p for p, _ in prioritized})
     levels = levels_by_priority(prioritized)
     inequalities = []
     for name, c in spec.constraints.items():
@@ -173,7 +170,4 @@ def lower_and_solve(spec: ControllerSpec, variables: Variables, params: dict, st
         inequalities.append(Inequality(variables.assemble(rows.blocks, rows.h.shape[0], dtype), rows.h))
     sol = solve_hierarchy(levels, inequalities, equalities, options=options,
                           fallback=jnp.zeros((variables.n,), dtype))
-    return sol, tuple(priorities)
-
-
-Params = dict[str, Any]
+    return sol

@@ -30,7 +30,6 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import mujoco
-import numpy as np
 from mujoco import mjx
 
 from qpjax import kinematics
@@ -158,7 +157,7 @@ class BuiltKinematicTreeController:
             C = var.assemble({JOINT_VELOCITY: -kin.M / dt, JOINT_FORCE: jnp.eye(var.size, dtype=dtype)},
                              var.size, dtype)
             equalities = (Equality(C, -kin.M @ kin.qdot / dt),)
-        sol, _ = lower_and_solve(self.spec, var, params, state, self.options, equalities)
+        sol = lower_and_solve(self.spec, var, params, state, self.options, equalities)
         ok = sol.status != Status.NO_SOLUTION
         v = var.get(sol.x, JOINT_VELOCITY) if JOINT_VELOCITY in var else None
         tau = var.get(sol.x, JOINT_FORCE) if JOINT_FORCE in var else None

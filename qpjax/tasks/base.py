@@ -12,7 +12,6 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from qpjax.context import BuildContext, State
 from qpjax.variables import JOINT_VELOCITY
@@ -51,7 +50,3 @@ def selected(A, b, selection):
     """Apply a 0/1 row selection: unselected rows become zero rows."""
     s = jnp.asarray(selection, b.dtype)
     return A * s[:, None], b * s
-
-
-def ones(m):
-    return np.ones(m)
