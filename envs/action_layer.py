@@ -1,0 +1,164 @@
+"""The QP action layer: the policy acts in task space, a qpjax controller turns
+that into joint torques or thrusts inside the jitted step.
+
+A *layer* is static structure (a built controller and how an action maps to its
+params) plus one pure function, :meth:`command`: ``(state, action) ->
+(env command, controller command)``. :class:`TaskSpaceEnv` composes a layer
+with a core env into a new core env (same ``reset``/``step`` interface, for
+brax's trainer and :mod:`envs.gym`). The controller's status goes to
+``metrics["qp_solved"]`` (1 when every level was solved) and
+``info["qp_status"]``; when the QP fails the controller's safe fallback is
+applied (arm: zero joint velocity with gravity compensation; AUV: zero thrust).
+
+* :class:`ArmTwistLayer` — action ``a ∈ [-1, 1]^(6+k)``: the TCP twist
+  ``[v; ω] = [0.5 m/s · a₀:₃; 1.5 rad/s · a₃:₆]`` (world frame) at level 0, a
+  posture at level 1, hard joint position, velocity and torque limits; the
+  last ``k`` entries (optional) are log-weights of named tasks,
+  ``w = w₀ · exp(2 a)``.
+* :class:`AUVVelocityLayer` — action ``a ∈ [-1, 1]⁶``: the body twist
+  ``[0.5 m/s; 0.5 rad/s] · a`` (hull frame) at level 0, least thrust at level 1,
+  thrust limits. ``mode="wrench"``: the body wrench ``[40 N; 10 N·m] · a`` instead.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import qpjax
+from envs.arm_reach import ArmReach
+from envs.auv_station_keeping import AUVStationKeeping
+from envs.state import State
+from qpjax import constraints, tasks
+
+
+class ArmTwistLayer:
+    """TCP twist actions for :class:`envs.ArmReach` (module docstring).
+
+    Args:
+        env: the ArmReach env (its model and control period are used).
+        max_linear, max_angular: twist per unit action (m/s, rad/s).
+        log_weights: names of tasks whose weight the policy modulates
+            (``"posture"``, ``"damping"``); each adds one action entry.
+        iterations: interior-point iterations per level.
+    """
+
+    def __init__(self, env: ArmReach, max_linear: float = 0.5, max_angular: float = 1.5,
+                 log_weights: tuple[str, ...] = (), iterations: int = 20):
+        ctrl = qpjax.KinematicTreeController(env.model, dt=env.control_dt, force_output=True,
+                                             include_bias_force_in_command=True,
+                                             options=qpjax.SolverOptions(iterations=iterations))
+        ctrl.add_task("twist", tasks.BodyVelocityTask("tcp"), priority=0)
+        ctrl.add_task("posture", tasks.JointPositionTask(), priority=1, weight=0.1)
+        ctrl.add_task("damping", tasks.JointVelocityTask(), priority=1, weight=0.01)
+        ctrl.add_constraint("position", constraints.JointPositionConstraint())
+        ctrl.add_constraint("velocity", constraints.JointVelocityConstraint())
+        ctrl.add_constraint("torque", constraints.JointForceConstraint())
+        self.controller = ctrl.build()
+        unknown = [n for n in log_weights if n not in ("posture", "damping")]
+        if unknown:
+            raise ValueError(f"log_weights: unknown tasks {unknown}; the layer's level-1 tasks are posture, damping")
+        self.log_weights = tuple(log_weights)
+        self.scale = np.array([max_linear] * 3 + [max_angular] * 3)
+        params = self.controller.init_params()
+        params["posture"] = params["posture"]._replace(target=np.asarray(env.model.key_qpos[0]))
+        self.params = params
+
+    @property
+    def action_size(self) -> int:
+        return 6 + len(self.log_weights)
+
+    def command(self, state: State, action: jax.Array):
+        """``(τ, cmd)``: the joint torques (bias included) and the controller's command."""
+        a = jnp.clip(action, -1.0, 1.0)
+        p = dict(self.params)
+        p["twist"] = p["twist"]._replace(target=a[:6] * self.scale)
+        for i, name in enumerate(self.log_weights):
+            p[name] = p[name]._replace(weight=p[name].weight * jnp.exp(2.0 * a[6 + i]))
+        cmd = self.controller.solve(p, state.pipeline_state)
+        return cmd.joint_force, cmd
+
+
+class AUVVelocityLayer:
+    """Body twist (or wrench) actions for :class:`envs.AUVStationKeeping` (module docstring)."""
+
+    def __init__(self, env: AUVStationKeeping, mode: str = "velocity", max_linear: float = 0.5,
+                 max_angular: float = 0.5, max_force: float = 40.0, max_torque: float = 10.0,
+                 iterations: int = 20):
+        if mode not in ("velocity", "wrench"):
+            raise ValueError(f"mode must be 'velocity' or 'wrench', got {mode!r}")
+        ctrl = qpjax.AUVController(env.model, vehicle="hull", dt=env.control_dt,
+                                   options=qpjax.SolverOptions(iterations=iterations))
+        task = (tasks.BodyVelocityTask("hull", reference="hull") if mode == "velocity"
+                else tasks.BodyForceTask("hull", reference="hull"))
+        ctrl.add_task("motion", task, priority=0)
+        ctrl.add_task("least", tasks.LeastThrustTask(), priority=1, weight=1e-3)
+        ctrl.add_constraint("limits", constraints.ThrustLimitConstraint())
+        self.controller = ctrl.build()
+        self.mode = mode
+        self.scale = (np.array([max_linear] * 3 + [max_angular] * 3) if mode == "velocity"
+                      else np.array([max_force] * 3 + [max_torque] * 3))
+        self.params = self.controller.init_params()
+        self.env = env
+
+    @property
+    def action_size(self) -> int:
+        return 6
+
+    def command(self, state: State, action: jax.Array):
+        """``(f, cmd)``: the thrusts in newtons and the controller's command."""
+        p = dict(self.params)
+        p["motion"] = p["motion"]._replace(target=jnp.clip(action, -1.0, 1.0) * self.scale)
+        cmd = self.controller.solve(p, state.pipeline_state)
+        return cmd.joint_force, cmd
+
+
+class TaskSpaceEnv:
+    """A core env whose actions go through a QP action layer.
+
+    ``TaskSpaceEnv(ArmReach(), ArmTwistLayer)`` (a layer class, built on the env,
+    with ``layer_kwargs``) or ``TaskSpaceEnv(env, layer)`` (a built layer).
+    """
+
+    backend = "mjx"
+
+    def __init__(self, env, layer, **layer_kwargs):
+        self.env = env
+        self.layer = layer(env, **layer_kwargs) if isinstance(layer, type) else layer
+        if isinstance(env, ArmReach):
+            self._apply = env.step_torque
+        elif isinstance(env, AUVStationKeeping):
+            self._apply = env.step_thrust
+        else:
+            raise TypeError(f"TaskSpaceEnv takes an ArmReach or AUVStationKeeping env, got {type(env).__name__}")
+
+    @property
+    def action_size(self) -> int:
+        return self.layer.action_size
+
+    @property
+    def observation_size(self) -> int:
+        return self.env.observation_size
+
+    @property
+    def unwrapped(self):
+        return self
+
+    @property
+    def model(self):
+        return self.env.model
+
+    def reset(self, rng: jax.Array) -> State:
+        s = self.env.reset(rng)
+        dtype = s.reward.dtype
+        metrics = dict(s.metrics, qp_solved=jnp.ones((), dtype))
+        info = dict(s.info, qp_status=jnp.asarray(qpjax.Status.SOLUTION_FOUND, jnp.int32))
+        return s.replace(metrics=metrics, info=info)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        command, cmd = self.layer.command(state, action)
+        s = self._apply(state, command)
+        solved = (cmd.status == qpjax.Status.SOLUTION_FOUND).astype(s.reward.dtype)
+        return s.replace(metrics=dict(s.metrics, qp_solved=solved),
+                         info=dict(s.info, qp_status=cmd.status.astype(jnp.int32)))

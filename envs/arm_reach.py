@@ -1,0 +1,135 @@
+"""ArmReach: the shipped 7-DoF Panda with torque actuators reaches random TCP poses.
+
+Pure JAX core in brax / MuJoCo Playground form: ``reset(rng) -> State``,
+``step(state, action) -> State``; jit and vmap it.
+
+* **Action** ``a ∈ [-1, 1]⁷``: joint torques ``τ = a ⊙ τ_max`` (the motors'
+  ``ctrlrange``: 87 N·m on joints 1–4, 12 N·m on 5–7), held for one control
+  period of ``control_dt`` = 10 ms (5 physics steps of 2 ms). No gravity
+  compensation: a torque policy must learn it (see ``envs.action_layer`` for
+  the task-space action).
+* **Target**: the TCP pose at a random configuration ``q_home + U(-0.5, 0.5)``
+  rad per joint (so it is reachable); the start is ``q_home + U(-0.1, 0.1)``.
+* **Observation** (30): ``q`` (7), ``q̇`` (7), TCP position (3), TCP rotation's
+  first two columns (6), position error ``p* − p`` (3), orientation error
+  ``log(R* Rᵀ)`` (3), the remaining episode fraction (1), all in the world frame.
+* **Reward** per step: ``−‖e_p‖ − 0.2 ‖e_r‖ − 0.001 ‖τ/τ_max‖² + 1[success]``, with
+  ``e_p`` in metres and ``e_r`` in radians.
+* **Success**: ``‖e_p‖ < 1 cm`` and ``‖e_r‖ < 0.1 rad``. ``metrics["success"]``
+  is the success at the episode's last step (0 before it), so brax's episode sum
+  of it is the success rate; ``metrics["success_now"]`` is the running one.
+* **Done**: the episode ends after ``episode_seconds`` (truncation, counted in
+  ``info["t"]``); it terminates early only if the physics state turns non-finite.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+from mujoco import mjx
+
+from envs.state import State
+from qpjax import models, rotation
+
+SUCCESS_POSITION = 0.01  # m
+SUCCESS_ORIENTATION = 0.1  # rad
+
+
+class ArmReach:
+    """The arm-reaching task with joint-torque actions.
+
+    Args:
+        control_dt: control period (s); a multiple of the model's 2 ms step.
+        episode_seconds: episode length (s).
+        target_range: half-width (rad) of the joint box the target pose is drawn from.
+    """
+
+    backend = "mjx"
+
+    def __init__(self, control_dt: float = 0.01, episode_seconds: float = 3.0, target_range: float = 0.5):
+        self.model = models.panda()
+        self.mjx_model = mjx.put_model(self.model)
+        self.n_substeps = int(round(control_dt / self.model.opt.timestep))
+        if self.n_substeps < 1 or abs(self.n_substeps * self.model.opt.timestep - control_dt) > 1e-9:
+            raise ValueError(f"control_dt={control_dt} is not a multiple of the model's timestep "
+                             f"{self.model.opt.timestep}")
+        self.control_dt = float(control_dt)
+        self.episode_steps = int(round(episode_seconds / control_dt))
+        self.target_range = float(target_range)
+        self.site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "tcp")
+        self.q_home = jnp.asarray(self.model.key_qpos[0])
+        self.q_low = jnp.asarray(self.model.jnt_range[:, 0])
+        self.q_high = jnp.asarray(self.model.jnt_range[:, 1])
+        self.torque_max = jnp.asarray(self.model.actuator_ctrlrange[:, 1])
+
+    @property
+    def action_size(self) -> int:
+        return self.model.nu
+
+    @property
+    def observation_size(self) -> int:
+        return 30
+
+    @property
+    def unwrapped(self):
+        return self
+
+    def tcp_pose(self, data: mjx.Data):
+        return data.site_xpos[self.site], data.site_xmat[self.site].reshape(3, 3)
+
+    def reset(self, rng: jax.Array) -> State:
+        k_target, k_start = jax.random.split(rng)
+        dtype = self.q_home.dtype
+        q_target = self._clip_q(self.q_home + jax.random.uniform(k_target, (7,), dtype, -1, 1) * self.target_range)
+        target = mjx.kinematics(self.mjx_model, mjx.make_data(self.mjx_model).replace(qpos=q_target))
+        p_target, R_target = self.tcp_pose(target)
+        q0 = self._clip_q(self.q_home + jax.random.uniform(k_start, (7,), dtype, -0.1, 0.1))
+        data = mjx.forward(self.mjx_model, mjx.make_data(self.mjx_model).replace(qpos=q0))
+        info = {"target_position": p_target, "target_orientation": rotation.matrix_to_quaternion(R_target),
+                "t": jnp.zeros((), jnp.int32)}
+        obs, e_p, e_r = self._observe(data, info)
+        zero = jnp.zeros((), dtype)
+        metrics = {"position_error": jnp.linalg.norm(e_p), "orientation_error": jnp.linalg.norm(e_r),
+                   "success": zero, "success_now": zero}
+        return State(data, obs, zero, zero, metrics, info)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        return self.step_torque(state, jnp.clip(action, -1.0, 1.0) * self.torque_max)
+
+    def step_torque(self, state: State, torque: jax.Array) -> State:
+        """Step with joint torques in N·m (clamped to the motors' range by MuJoCo)."""
+        data = state.pipeline_state.replace(ctrl=torque)
+        data = jax.lax.fori_loop(0, self.n_substeps, lambda _, d: mjx.step(self.mjx_model, d), data)
+        info = dict(state.info, t=state.info["t"] + 1)
+        obs, e_p, e_r = self._observe(data, info)
+        ep, er = jnp.linalg.norm(e_p), jnp.linalg.norm(e_r)
+        success = ((ep < SUCCESS_POSITION) & (er < SUCCESS_ORIENTATION)).astype(ep.dtype)
+        reward = -ep - 0.2 * er - 1e-3 * jnp.sum((torque / self.torque_max) ** 2) + success
+        finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+        # a diverged physics state ends the episode with a finite observation and reward
+        obs = jnp.where(finite, obs, 0.0)
+        reward = jnp.where(finite, reward, -10.0)
+        last = info["t"] >= self.episode_steps
+        metrics = dict(state.metrics, position_error=ep, orientation_error=er,
+                       success=jnp.where(last, success, 0.0), success_now=success)
+        return state.replace(pipeline_state=data, obs=obs, reward=reward,
+                             done=(~finite).astype(reward.dtype), metrics=metrics, info=info)
+
+    def errors(self, data: mjx.Data, info: dict):
+        """``(e_p, e_r)``: position error ``p* − p`` and orientation error ``log(R* Rᵀ)`` (world)."""
+        p, R = self.tcp_pose(data)
+        R_target = rotation.quaternion_to_matrix(info["target_orientation"])
+        return info["target_position"] - p, rotation.log(R_target @ R.T)
+
+    def _observe(self, data, info):
+        p, R = self.tcp_pose(data)
+        e_p, e_r = self.errors(data, info)
+        remaining = 1.0 - info["t"].astype(p.dtype) / self.episode_steps
+        obs = jnp.concatenate([data.qpos, data.qvel, p, R[:, 0], R[:, 1], e_p, e_r, remaining[None]])
+        return obs, e_p, e_r
+
+    def _clip_q(self, q):
+        margin = 0.05
+        return jnp.clip(q, self.q_low + margin, self.q_high - margin)
+
