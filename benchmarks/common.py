@@ -20,7 +20,8 @@ RESULTS = Path(__file__).resolve().parent / "results"
 def environment() -> dict:
     dev = jax.devices()[0]
     versions = {}
-    for pkg in ("jax", "jaxlib", "qpax", "mujoco", "mujoco-mjx", "numpy", "daqp", "quadprog", "clarabel"):
+    for pkg in ("jax", "jaxlib", "qpax", "mujoco", "mujoco-mjx", "numpy", "daqp", "quadprog", "clarabel", "mink",
+                "brax", "gymnasium", "optax"):
         try:
             versions[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:

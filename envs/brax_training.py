@@ -1,0 +1,63 @@
+"""brax training wrappers for qpjax envs: pass :func:`wrap_for_brax_training` as
+``brax.training.agents.ppo.train(..., wrap_env_fn=wrap_for_brax_training)``.
+
+brax's own ``AutoResetWrapper`` puts back the *first* initial state of each env
+(``pipeline_state`` and ``obs`` only): every episode would replay the same target
+and current, and the env's ``info`` (target, current, step count) would never be
+reset. :class:`AutoReset` draws a fresh initial state from the env's ``reset``
+with a new key each time an episode ends, and keeps brax's episode bookkeeping
+(``steps``, ``truncation``, ``episode_done``, ``episode_metrics``). Vmap and
+episode wrappers are brax's.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
+
+BRAX_KEYS = ("steps", "truncation", "episode_done", "episode_metrics")
+
+
+class AutoReset:
+    """Reset each env whose episode ended, with a fresh key (batched state)."""
+
+    def __init__(self, env):
+        self.env = env
+
+    def __getattr__(self, name):
+        if name == "__setstate__":
+            raise AttributeError(name)
+        return getattr(self.env, name)
+
+    def reset(self, rng):
+        keys = jax.vmap(jax.random.split)(rng)
+        state = self.env.reset(keys[:, 0])
+        state.info["reset_key"] = keys[:, 1]
+        return state
+
+    def step(self, state, action):
+        if "steps" in state.info:
+            state.info["steps"] = jnp.where(state.done, 0.0, state.info["steps"])
+        state = state.replace(done=jnp.zeros_like(state.done))
+        state = self.env.step(state, action)
+        keys = jax.vmap(jax.random.split)(state.info["reset_key"])
+        fresh = self.env.reset(keys[:, 0])
+        done = state.done > 0
+
+        def pick(new, old):
+            return jnp.where(done.reshape(done.shape + (1,) * (old.ndim - done.ndim)), new, old)
+
+        info = {k: (v if k in BRAX_KEYS else jax.tree.map(pick, fresh.info[k], v)) for k, v in state.info.items()
+                if k != "reset_key"}
+        info["reset_key"] = keys[:, 1]
+        return state.replace(pipeline_state=jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state),
+                             obs=pick(fresh.obs, state.obs), info=info)
+
+
+def wrap_for_brax_training(env, episode_length: int = 1000, action_repeat: int = 1, randomization_fn=None):
+    """Vmap, episode and fresh-key autoreset wrappers (brax's ``wrap_env_fn`` signature)."""
+    if randomization_fn is not None:
+        raise ValueError("domain randomization by brax's randomization_fn is not supported by qpjax envs; "
+                         "their reset randomizes targets and currents")
+    return AutoReset(EpisodeWrapper(VmapWrapper(env), episode_length, action_repeat))
