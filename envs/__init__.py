@@ -23,14 +23,7 @@ Importing this package registers the Gymnasium ids::
 a :class:`GymVectorEnv` on the device.
 """
 
-import os
-import sys
-
-if sys.platform == "linux" and not os.environ.get("DISPLAY"):
-    # headless offscreen rendering (GymEnv.render); read when mujoco is first imported
-    os.environ.setdefault("MUJOCO_GL", "egl")
-
-import qpjax  # noqa: E402,F401  (XLA flags before jax starts)
+import qpjax  # noqa: F401  (XLA flags and MUJOCO_GL before jax and mujoco start)
 
 import gymnasium  # noqa: E402
 

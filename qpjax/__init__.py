@@ -4,9 +4,10 @@ The functional core is :func:`solve_hierarchy` over :class:`LeastSquares`,
 :class:`Linear`, :class:`Inequality` and :class:`Equality` terms.
 """
 
-from qpjax._xla import ensure_cpu_flags as _ensure_cpu_flags
+from qpjax._startup import ensure_cpu_flags as _ensure_cpu_flags, ensure_headless_gl as _ensure_headless_gl
 
 _ensure_cpu_flags()  # before jax initialises its backends
+_ensure_headless_gl()  # before mujoco is imported
 
 from qpjax.hierarchy import HierarchySolution, level_costs, levels_by_priority, solve_hierarchy  # noqa: E402
 from qpjax.options import SolverOptions  # noqa: E402

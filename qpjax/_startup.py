@@ -1,5 +1,6 @@
-"""XLA flags qpjax needs, set before jax is first imported.
+"""Process settings qpjax needs before jax and mujoco are first imported.
 
+**XLA flag.**
 XLA's CPU fusion emitters make MJX kinematics 30-2000x slower on CPU
 (measured: Panda kinematics at batch 1024, 9.2 s per batch by default,
 4.3 ms with the flag). The flag only affects the CPU backend. It must be in
@@ -7,7 +8,12 @@ XLA's CPU fusion emitters make MJX kinematics 30-2000x slower on CPU
 that. jaxlib 0.11 no longer knows the flag and aborts on it, so it is set only
 for the jaxlib releases that have it (< 0.11). If jax was imported and used
 before qpjax, set ``XLA_FLAGS=--xla_cpu_use_fusion_emitters=false`` yourself.
+
+**Headless rendering.** On Linux without ``DISPLAY``, ``MUJOCO_GL`` defaults to
+``egl`` (MuJoCo's offscreen renderer through EGL, used by ``envs.GymEnv.render``);
+mujoco reads it when first imported. A value already set is kept.
 """
+import sys
 
 import os
 from importlib import metadata
@@ -27,3 +33,8 @@ def ensure_cpu_flags() -> None:
     flags = os.environ.get("XLA_FLAGS", "")
     if "xla_cpu_use_fusion_emitters" not in flags and _jaxlib_knows_flag():
         os.environ["XLA_FLAGS"] = (flags + " " + _FLAG).strip()
+
+
+def ensure_headless_gl() -> None:
+    if sys.platform == "linux" and not os.environ.get("DISPLAY"):
+        os.environ.setdefault("MUJOCO_GL", "egl")

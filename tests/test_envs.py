@@ -1,0 +1,158 @@
+"""Environments, the QP action layer and the Gymnasium faces.
+
+References: Gymnasium's ``check_env``; C MuJoCo (``mj_objectVelocity``) for the
+end-effector twist the action layer produces; the unbatched step for the
+batched one; a second run under the same seed for determinism."""
+
+import envs
+import gymnasium
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from mujoco import mjx
+
+import qpjax
+
+_gym = {}
+
+
+def gym_env(env_id, **kwargs):
+    """One GymEnv per id for the module (its jitted reset/step are reused)."""
+    key = (env_id, tuple(sorted(kwargs.items())))
+    if key not in _gym:
+        _gym[key] = gymnasium.make(env_id, **kwargs).unwrapped
+    return _gym[key]
+
+
+@pytest.mark.parametrize("env_id", envs.IDS)
+def test_check_env(env_id):
+    env = gym_env(env_id)
+    check_env(env, skip_render_check=True)
+    obs, info = env.reset(seed=3)
+    assert obs.shape == env.observation_space.shape and obs.dtype == np.float32
+    assert np.all(np.isfinite(obs))
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert np.isfinite(reward) and not terminated and not truncated
+    assert set(info) >= {"position_error", "orientation_error", "success"}
+
+
+def test_render_rgb_array():
+    env = envs.GymEnv(gym_env("qpjax/ArmReach-v0").core, render_mode="rgb_array")  # reuses the compiled core
+    env.reset(seed=0)
+    img = env.render()
+    env.close()
+    assert img.shape == (240, 320, 3) and img.dtype == np.uint8
+    assert img.std() > 5  # the arm is drawn, not a blank frame
+
+
+def test_vector_env_autoreset_and_determinism():
+    venv = gymnasium.make_vec("qpjax/AUVStationKeeping-v0", num_envs=3, episode_seconds=0.06)  # 3 steps
+    assert venv.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.SAME_STEP
+    obs0, _ = venv.reset(seed=5)
+    assert isinstance(obs0, jax.Array) and obs0.shape == (3, 24)
+    actions = jnp.asarray(np.random.default_rng(0).uniform(-1, 1, (3, 8)))
+    trace = []
+    for k in range(3):
+        obs, reward, terminated, truncated, info = venv.step(actions)
+        assert isinstance(obs, jax.Array) and reward.shape == (3,) and terminated.shape == (3,)
+        trace.append(np.asarray(obs))
+        assert bool(jnp.all(truncated)) == (k == 2) and not bool(jnp.any(terminated))
+    # the episodes ended at the third step: new first observations, the last ones in final_obs
+    assert bool(jnp.all(info["_final_obs"]))
+    np.testing.assert_allclose(np.asarray(obs[:, -1]), 1.0)  # remaining fraction of a fresh episode
+    np.testing.assert_allclose(np.asarray(info["final_obs"][:, -1]), 0.0, atol=1e-12)
+    assert not np.allclose(np.asarray(obs[:, :3]), np.asarray(obs0[:, :3]))  # new targets drawn
+    # the same seed gives the same trajectory; another seed another one
+    again, _ = venv.reset(seed=5)
+    np.testing.assert_array_equal(np.asarray(again), np.asarray(obs0))
+    for k in range(3):
+        obs, *_ = venv.step(actions)
+        np.testing.assert_array_equal(np.asarray(obs), trace[k])
+    other, _ = venv.reset(seed=6)
+    assert not np.allclose(np.asarray(other), np.asarray(obs0))
+
+
+@pytest.fixture(scope="module")
+def arm_twist():
+    env = gym_env("qpjax/ArmReachTwist-v0")
+    return env.core, env._step, env._reset
+
+
+def tcp_twist_c(core, data):
+    """The TCP's world-frame twist ``[v; ω]`` from C MuJoCo."""
+    m = core.model
+    d = mjx.get_data(m, data)
+    mujoco.mj_forward(m, d)
+    out = np.zeros(6)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, core.env.site, out, 0)
+    return np.concatenate([out[3:], out[:3]]), d.site_xpos[core.env.site].copy()
+
+
+def test_zero_twist_holds_the_arm(arm_twist):
+    core, step, reset = arm_twist
+    s = reset(jax.random.PRNGKey(1))
+    _, p0 = tcp_twist_c(core, s.pipeline_state)
+    for _ in range(20):
+        s = step(s, jnp.zeros(6, jnp.float32))
+    twist, p = tcp_twist_c(core, s.pipeline_state)
+    assert np.linalg.norm(p - p0) < 1e-3  # under gravity, with the bias compensated in the command
+    assert np.linalg.norm(twist) < 1e-2
+    assert float(s.metrics["qp_solved"]) == 1.0
+
+
+def test_constant_twist_moves_the_tcp_at_that_twist(arm_twist):
+    core, step, reset = arm_twist
+    s = reset(jax.random.PRNGKey(2))
+    a = jnp.array([0.2, -0.1, 0.1, 0.0, 0.0, 0.1], jnp.float32)
+    target = np.asarray(a) * core.layer.scale  # 0.1, -0.05, 0.05 m/s; 0.15 rad/s about z
+    for _ in range(10):  # 0.1 s to settle
+        s = step(s, a)
+    _, p0 = tcp_twist_c(core, s.pipeline_state)
+    for _ in range(10):
+        s = step(s, a)
+    twist, p = tcp_twist_c(core, s.pipeline_state)
+    np.testing.assert_allclose(twist, target, atol=0.05 * np.linalg.norm(target))
+    np.testing.assert_allclose((p - p0) / 0.1, target[:3], atol=0.05 * np.linalg.norm(target[:3]))
+
+
+def test_nan_action_gives_status_and_safe_command(arm_twist):
+    core, step, reset = arm_twist
+    s = reset(jax.random.PRNGKey(3))
+    s = step(s, jnp.full(6, jnp.nan, jnp.float32))
+    assert int(s.info["qp_status"]) == int(qpjax.Status.NO_SOLUTION)
+    assert float(s.metrics["qp_solved"]) == 0.0
+    assert np.all(np.isfinite(np.asarray(s.obs))) and np.isfinite(float(s.reward))
+    # the fallback is zero joint velocity with gravity compensation: the arm stays at rest
+    assert np.max(np.abs(np.asarray(s.pipeline_state.qvel))) < 1e-3
+
+
+def test_batched_step_equals_unbatched():
+    env = gym_env("qpjax/AUVStationKeepingTwist-v0")
+    core = env.core
+    keys = jax.random.split(jax.random.PRNGKey(4), 2)
+    actions = jnp.array([[0.5, 0.0, -0.2, 0.0, 0.1, 0.3], [-0.3, 0.4, 0.0, 0.2, 0.0, -0.5]], jnp.float32)
+    batched = jax.jit(jax.vmap(lambda k, a: core.step(core.reset(k), a)))(keys, actions)
+    for i in range(2):
+        one = env._step(env._reset(keys[i]), actions[i])  # compiled by the check_env test
+        np.testing.assert_allclose(np.asarray(batched.obs[i]), np.asarray(one.obs), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(batched.pipeline_state.ctrl[i]), np.asarray(one.pipeline_state.ctrl),
+                                   rtol=1e-9, atol=1e-9)
+
+
+def test_action_wrapper_equals_task_space_env():
+    """The Gymnasium ActionWrapper over the raw-thrust env steps exactly as the
+    registered task-space env does."""
+    raw = envs.TaskSpaceAction(gym_env("qpjax/AUVStationKeeping-v0"), envs.AUVVelocityLayer, mode="velocity")
+    task = gym_env("qpjax/AUVStationKeepingTwist-v0")
+    a = np.array([0.3, -0.2, 0.1, 0.0, 0.0, 0.4], np.float32)
+    o1, _ = raw.reset(seed=11)
+    o2, _ = task.reset(seed=11)
+    np.testing.assert_array_equal(o1, o2)
+    for _ in range(3):
+        o1, r1, *_, i1 = raw.step(a)
+        o2, r2, *_, i2 = task.step(a)
+    np.testing.assert_allclose(o1, o2, rtol=1e-5, atol=1e-6)
+    assert i1["qp_status"] == i2["qp_status"] == int(qpjax.Status.SOLUTION_FOUND)

@@ -1,0 +1,40 @@
+"""The learning pipelines: a tiny brax PPO run through the QP action layer, and
+the differentiable-tuning gradient against central finite differences."""
+
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "examples"))
+
+import tune_gains  # noqa: E402
+
+from benchmarks import train_ppo  # noqa: E402
+
+
+def test_tiny_ppo_through_the_action_layer_runs():
+    record = train_ppo.train("auv", "task", "tiny", seed=0, progress=False)
+    assert len(record["curve"]) == 2  # the initial eval and one after training
+    assert record["curve"][-1]["step"] >= train_ppo.CONFIGS["tiny"]["num_timesteps"]
+    for c in record["curve"]:
+        assert np.isfinite(c["reward"]) and np.isfinite(c["position_error"])
+        assert 0.0 <= c["success"] <= 1.0
+
+
+def test_tuning_gradient_matches_finite_differences():
+    setup = tune_gains.Setup("arm3", seconds=0.1)  # 10 control steps, 3-joint arm, float64
+    value_and_grad = jax.jit(jax.value_and_grad(lambda th: tune_gains.rollout_cost(th, setup)))
+    theta = tune_gains.initial_theta().astype(jnp.float64) + jnp.array([0.0, -0.5, 0.2, 0.3])
+    cost, grad = value_and_grad(theta)
+    assert np.isfinite(float(cost))
+    h = 1e-4
+    fd = np.array([(value_and_grad(theta + h * e)[0] - value_and_grad(theta - h * e)[0]) / (2 * h)
+                   for e in jnp.eye(4)])
+    grad = np.asarray(grad)
+    # gain and feed-forward move the tip; posture acts in a null space the 3-row task leaves empty
+    assert abs(fd[0]) > 0.1 and abs(fd[3]) > 0.1
+    np.testing.assert_allclose(grad, fd, rtol=0.02, atol=1e-6)
