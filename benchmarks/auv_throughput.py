@@ -30,6 +30,21 @@ def rov_controller(iterations):
     return model, ctrl.build()
 
 
+def batch_inputs(c, B, seed=0):
+    """Random vehicle poses (roll/pitch small), attitude at level 0 (depth, roll,
+    pitch), random body-velocity targets at level 1."""
+    rng = np.random.default_rng(seed)
+    quat = rng.normal(size=(B, 4)) * np.array([1, 0.1, 0.1, 1])
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    qpos = np.concatenate([rng.normal(size=(B, 3)), quat], axis=1)
+    data = jax.vmap(lambda q: c.make_data(q))(jnp.asarray(qpos, jnp.float32))
+    p = jax.tree.map(lambda a: jnp.broadcast_to(a, (B,) + a.shape), c.init_params())
+    sel = jnp.broadcast_to(jnp.array([0, 0, 1, 1, 1, 0.0]), (B, 6))
+    p["attitude"] = p["attitude"]._replace(selection=sel)
+    p["motion"] = p["motion"]._replace(target=jnp.asarray(rng.normal(size=(B, 6)), jnp.float32))
+    return p, data
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024, 16384])
@@ -39,15 +54,7 @@ def main():
     solve = jax.jit(jax.vmap(c.solve))
     rows = []
     for B in args.batches:
-        rng = np.random.default_rng(0)
-        quat = rng.normal(size=(B, 4)) * np.array([1, 0.1, 0.1, 1])
-        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-        qpos = np.concatenate([rng.normal(size=(B, 3)), quat], axis=1)
-        data = jax.vmap(lambda q: c.make_data(q))(jnp.asarray(qpos, jnp.float32))
-        p = jax.tree.map(lambda a: jnp.broadcast_to(a, (B,) + a.shape), c.init_params())
-        sel = jnp.broadcast_to(jnp.array([0, 0, 1, 1, 1, 0.0]), (B, 6))
-        p["attitude"] = p["attitude"]._replace(selection=sel)
-        p["motion"] = p["motion"]._replace(target=jnp.asarray(rng.normal(size=(B, 6)), jnp.float32))
+        p, data = batch_inputs(c, B)
         compile_s, run_s = time_jax(solve, p, data, repeats=5)
         status = np.asarray(solve(p, data).status)
         row = dict(batch=B, compile_s=compile_s, run_s=run_s, solves_per_s=B / run_s, us_per_solve=run_s / B * 1e6,

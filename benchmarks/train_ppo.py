@@ -34,23 +34,25 @@ from envs.brax_training import wrap_for_brax_training  # noqa: E402
 ENVS = {("arm", "task"): "ArmReachTwist", ("arm", "raw"): "ArmReach",
         ("auv", "task"): "AUVStationKeepingTwist", ("auv", "raw"): "AUVStationKeeping"}
 
-# PPO settings: "tiny" for the test, "small" for a CPU, "full" for one GPU
+# PPO settings: "tiny" for the test, "small" for a CPU (minutes), "full" for one GPU
 CONFIGS = {
     "tiny": dict(num_timesteps=512, num_envs=8, batch_size=8, num_minibatches=2, unroll_length=8,
-                 num_updates_per_batch=1, num_evals=2, num_eval_envs=8, episode_seconds=0.2),
-    "small": dict(num_timesteps=400_000, num_envs=128, batch_size=128, num_minibatches=8, unroll_length=16,
-                  num_updates_per_batch=4, num_evals=11, num_eval_envs=64, episode_seconds=2.0),
-    "full": dict(num_timesteps=20_000_000, num_envs=4096, batch_size=1024, num_minibatches=32,
-                 unroll_length=16, num_updates_per_batch=4, num_evals=21, num_eval_envs=1024,
-                 episode_seconds=3.0),
+                 num_updates_per_batch=1, num_evals=2, num_eval_envs=8),
+    "small": dict(num_timesteps=300_000, num_envs=64, batch_size=64, num_minibatches=4, unroll_length=10,
+                  num_updates_per_batch=4, num_evals=11, num_eval_envs=64),
+    "full": dict(num_timesteps=10_000_000, num_envs=2048, batch_size=512, num_minibatches=8, unroll_length=10,
+                 num_updates_per_batch=4, num_evals=21, num_eval_envs=512),
 }
+# episode lengths (s): long enough to reach the farthest target at the action layer's speed limits
+EPISODE_SECONDS = {"tiny": {"arm": 0.2, "auv": 0.2}, "small": {"arm": 2.0, "auv": 5.0},
+                   "full": {"arm": 2.0, "auv": 5.0}}
 
 
 def train(env_key: str, action: str, config: str, seed: int = 0, progress=True):
     """Train one PPO policy; returns its record (curve, time to 90 %, final success)."""
     from brax.training.agents.ppo import train as ppo
     cfg = dict(CONFIGS[config])
-    episode_seconds = cfg.pop("episode_seconds")
+    episode_seconds = EPISODE_SECONDS[config][env_key]
     env = envs.make_core(ENVS[(env_key, action)], episode_seconds=episode_seconds)
     base = env.env if isinstance(env, envs.TaskSpaceEnv) else env
     curve = []

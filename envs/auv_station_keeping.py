@@ -4,8 +4,8 @@ Pure JAX core in brax / MuJoCo Playground form, like :mod:`envs.arm_reach`.
 
 * **Action** ``a ∈ [-1, 1]⁸``: thrusts ``f = 50 a`` N (clamped by MuJoCo to each
   thruster's range, −40 … 50 N), held for ``control_dt`` = 20 ms (2 physics steps).
-* **Target**: a pose ``U(-1, 1)`` m from the start in each axis, yaw ``U(-π/2, π/2)``,
-  level (zero roll and pitch). **Current**: a horizontal water velocity of
+* **Target**: a pose ``U(-r, r)`` m from the start in each axis (``target_range``
+  r = 0.5 m), yaw ``U(-ψ, ψ)`` (``yaw_range`` ψ = π/4), level (zero roll and pitch). **Current**: a horizontal water velocity of
   ``U(0, max_current)`` m/s in a random direction, constant over the episode
   (MuJoCo's medium velocity ``opt.wind``, which the inertia-box drag sees).
 * **Observation** (24): position error and orientation error ``log(R* Rᵀ)`` in the
@@ -23,6 +23,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import mujoco
+import numpy as np
 from mujoco import mjx
 
 from envs.state import State
@@ -40,11 +41,14 @@ class AUVStationKeeping:
         control_dt: control period (s); a multiple of the model's 10 ms step.
         episode_seconds: episode length (s).
         max_current: largest current speed (m/s).
+        target_range: half-width of the target position box (m).
+        yaw_range: half-width of the target yaw interval (rad).
     """
 
     backend = "mjx"
 
-    def __init__(self, control_dt: float = 0.02, episode_seconds: float = 8.0, max_current: float = 0.3):
+    def __init__(self, control_dt: float = 0.02, episode_seconds: float = 5.0, max_current: float = 0.3,
+                 target_range: float = 0.5, yaw_range: float = float(np.pi / 4)):
         self.model = models.load("rov8")
         self.mjx_model = mjx.put_model(self.model)
         self.n_substeps = int(round(control_dt / self.model.opt.timestep))
@@ -54,6 +58,7 @@ class AUVStationKeeping:
         self.control_dt = float(control_dt)
         self.episode_steps = int(round(episode_seconds / control_dt))
         self.max_current = float(max_current)
+        self.target_range, self.yaw_range = float(target_range), float(yaw_range)
         self.body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "hull")
         self.thrust_low = jnp.asarray(self.model.actuator_ctrlrange[:, 0])
         self.thrust_high = jnp.asarray(self.model.actuator_ctrlrange[:, 1])
@@ -77,8 +82,8 @@ class AUVStationKeeping:
     def reset(self, rng: jax.Array) -> State:
         k_pos, k_yaw, k_speed, k_dir = jax.random.split(rng, 4)
         dtype = jnp.zeros(()).dtype
-        position = jax.random.uniform(k_pos, (3,), dtype, -1.0, 1.0)
-        yaw = jax.random.uniform(k_yaw, (), dtype, -jnp.pi / 2, jnp.pi / 2)
+        position = jax.random.uniform(k_pos, (3,), dtype, -1.0, 1.0) * self.target_range
+        yaw = jax.random.uniform(k_yaw, (), dtype, -1.0, 1.0) * self.yaw_range
         quat = jnp.stack([jnp.cos(yaw / 2), 0.0 * yaw, 0.0 * yaw, jnp.sin(yaw / 2)])
         speed = jax.random.uniform(k_speed, (), dtype, 0.0, self.max_current)
         heading = jax.random.uniform(k_dir, (), dtype, -jnp.pi, jnp.pi)
