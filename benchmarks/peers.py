@@ -128,14 +128,14 @@ def qpjax_rows(name, model, controller, batches, grad=False):
     return rows
 
 
-def kinematics_rows(controller, batches):
-    """The controller's MJX kinematics alone (frames, Jacobians): the part of a solve that is not QP."""
-    kin = jax.jit(jax.vmap(controller.kinematics))
+def data_only_rows(name, controller, fn, batches):
+    """Time ``fn(data)`` batched (no params): MJX kinematics alone, or one physics step."""
+    f = jax.jit(jax.vmap(fn))
     rows = []
     for B in batches:
         _, data = batched_inputs(controller.model, controller, B)
-        c_s, r_s = time_jax(kin, data, repeats=5)
-        rows.append(dict(system="qpjax-2L kinematics only", batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s,
+        c_s, r_s = time_jax(f, data, repeats=5)
+        rows.append(dict(system=name, batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s,
                          us_per_solve=r_s / B * 1e6))
         print(rows[-1], flush=True)
     return rows
@@ -185,19 +185,6 @@ def floor(controller, B):
     out["floor_solves_per_s"] = min(out["compute_floor_solves_per_s"], out["memory_floor_solves_per_s"])
     print(out, flush=True)
     return out
-
-
-def physics_rows(controller, batches):
-    mm = controller.mjx_model
-    step = jax.jit(jax.vmap(lambda d: mjx.step(mm, d)))
-    rows = []
-    for B in batches:
-        _, data = batched_inputs(controller.model, controller, B)
-        c_s, r_s = time_jax(step, data, repeats=5)
-        rows.append(dict(system="mjx.step", batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s,
-                         us_per_solve=r_s / B * 1e6))
-        print(rows[-1], flush=True)
-    return rows
 
 
 def qpax_rows(batches):
@@ -329,8 +316,9 @@ def main():
         rows.append(dict(system="AUV-2L", batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s,
                          us_per_solve=r_s / B * 1e6))
         print(rows[-1], flush=True)
-    rows += kinematics_rows(c2, batches)
-    rows += physics_rows(c2, batches)
+    # the controller's MJX kinematics alone (frames, Jacobians): the part of a solve that is not QP
+    rows += data_only_rows("qpjax-2L kinematics only", c2, c2.kinematics, batches)
+    rows += data_only_rows("mjx.step", c2, lambda d: mjx.step(c2.mjx_model, d), batches)
     rows += qpax_rows(batches)
     if not gpu and not args.skip_cpu_peers:
         rows.append(mink_row(model))
