@@ -8,8 +8,8 @@ success, final success rate.
 ``--action task``: ``qpjax/ArmReachTwist-v0`` (TCP twist through the 2-level QP)
 or ``qpjax/AUVStationKeepingTwist-v0`` (body twist through the QP);
 ``--action raw``: joint torques / thrusts. Success is measured by brax's
-evaluator: ``eval/episode_success`` is the fraction of eval episodes that end
-within tolerance (the env's ``metrics["success"]`` is 1 only at a successful last
+evaluator with the policy's mean action (``deterministic_eval``):
+``eval/episode_success`` is the fraction of eval episodes that end within tolerance (the env's ``metrics["success"]`` is 1 only at a successful last
 step). Writes ``benchmarks/results/ppo_{env}_{config}_{cpu|gpu}.json`` and ``.png``.
 """
 
@@ -74,7 +74,8 @@ def train(env_key: str, action: str, config: str, seed: int = 0, progress=True):
     _, _, metrics = ppo.train(
         environment=env, episode_length=base.episode_steps, wrap_env_fn=wrap_for_brax_training,
         learning_rate=3e-4, entropy_cost=1e-3, discounting=0.97, reward_scaling=0.1,
-        normalize_observations=True, action_repeat=1, seed=seed, progress_fn=progress_fn, **cfg)
+        normalize_observations=True, action_repeat=1, deterministic_eval=True, seed=seed,
+        progress_fn=progress_fn, **cfg)
     if bar is not None:
         bar.close()
     reached = [c for c in curve if c["success"] >= 0.9]

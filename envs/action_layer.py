@@ -15,9 +15,12 @@ applied (arm: zero joint velocity with gravity compensation; AUV: zero thrust).
   posture at level 1, hard joint position, velocity and torque limits; the
   last ``k`` entries (optional) are log-weights of named tasks,
   ``w = w₀ · exp(2 a)``.
-* :class:`AUVVelocityLayer` — action ``a ∈ [-1, 1]⁶``: the body twist
-  ``[0.5 m/s; 0.5 rad/s] · a`` (hull frame) at level 0, least thrust at level 1,
-  thrust limits. ``mode="wrench"``: the body wrench ``[40 N; 10 N·m] · a`` instead.
+* :class:`AUVVelocityLayer` — action ``a ∈ [-1, 1]⁴``: level 0 keeps the
+  vehicle level (roll, pitch → 0), level 1 takes the body twist on surge, sway,
+  heave and yaw ``[0.5 m/s ×3; 0.5 rad/s] · a`` (hull frame), level 2 least
+  thrust; thrust limits. ``mode="wrench"``: the body wrench ``[40 N ×3; 10 N·m] · a``
+  on those axes instead. A velocity layer over all six axes would hold any
+  roll or pitch it is given, cancelling the hull's own righting moment.
 """
 
 from __future__ import annotations
@@ -81,7 +84,17 @@ class ArmTwistLayer:
 
 
 class AUVVelocityLayer:
-    """Body twist (or wrench) actions for :class:`envs.AUVStationKeeping` (module docstring)."""
+    """Surge, sway, heave and yaw actions for :class:`envs.AUVStationKeeping` over
+    a level that keeps the vehicle level (module docstring).
+
+    Level 0: roll and pitch to zero (``BodyPoseTask`` of the hull, orientation
+    target the current heading, selection roll and pitch; the default PD gains).
+    Level 1: the policy's body twist ``[u, v, w, r]`` (``mode="velocity"``) or
+    body wrench ``[X, Y, Z, N]`` (``mode="wrench"``) on surge, sway, heave, yaw.
+    Level 2: least thrust. Thrust limits hold on every level.
+    """
+
+    AXES = np.array([0, 1, 2, 5])  # surge, sway, heave, yaw
 
     def __init__(self, env: AUVStationKeeping, mode: str = "velocity", max_linear: float = 0.5,
                  max_angular: float = 0.5, max_force: float = 40.0, max_torque: float = 10.0,
@@ -90,27 +103,37 @@ class AUVVelocityLayer:
             raise ValueError(f"mode must be 'velocity' or 'wrench', got {mode!r}")
         ctrl = qpjax.AUVController(env.model, vehicle="hull", dt=env.control_dt,
                                    options=qpjax.SolverOptions(iterations=iterations))
+        ctrl.add_task("level", tasks.BodyPoseTask("hull"), priority=0)
         task = (tasks.BodyVelocityTask("hull", reference="hull") if mode == "velocity"
                 else tasks.BodyForceTask("hull", reference="hull"))
-        ctrl.add_task("motion", task, priority=0)
-        ctrl.add_task("least", tasks.LeastThrustTask(), priority=1, weight=1e-3)
+        ctrl.add_task("motion", task, priority=1)
+        ctrl.add_task("least", tasks.LeastThrustTask(), priority=2, weight=1e-3)
         ctrl.add_constraint("limits", constraints.ThrustLimitConstraint())
         self.controller = ctrl.build()
         self.mode = mode
-        self.scale = (np.array([max_linear] * 3 + [max_angular] * 3) if mode == "velocity"
-                      else np.array([max_force] * 3 + [max_torque] * 3))
-        self.params = self.controller.init_params()
-        self.env = env
+        self.scale = (np.array([max_linear] * 3 + [max_angular]) if mode == "velocity"
+                      else np.array([max_force] * 3 + [max_torque]))
+        p = self.controller.init_params()
+        p["level"] = p["level"]._replace(selection=np.array([0, 0, 0, 1, 1, 0.0]))
+        p["motion"] = p["motion"]._replace(selection=np.array([1, 1, 1, 0, 0, 1.0]))
+        self.params = p
+        self.body = env.body
 
     @property
     def action_size(self) -> int:
-        return 6
+        return 4
 
     def command(self, state: State, action: jax.Array):
         """``(f, cmd)``: the thrusts in newtons and the controller's command."""
+        data = state.pipeline_state
+        R = data.xmat[self.body].reshape(3, 3)
+        yaw = jnp.arctan2(R[1, 0], R[0, 0])
+        heading = jnp.stack([jnp.cos(yaw / 2), 0.0 * yaw, 0.0 * yaw, jnp.sin(yaw / 2)])
+        target = jnp.zeros(6, R.dtype).at[self.AXES].set(jnp.clip(action, -1.0, 1.0) * self.scale)
         p = dict(self.params)
-        p["motion"] = p["motion"]._replace(target=jnp.clip(action, -1.0, 1.0) * self.scale)
-        cmd = self.controller.solve(p, state.pipeline_state)
+        p["level"] = p["level"]._replace(position=data.xpos[self.body], orientation=heading)
+        p["motion"] = p["motion"]._replace(target=target)
+        cmd = self.controller.solve(p, data)
         return cmd.joint_force, cmd
 
 

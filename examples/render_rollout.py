@@ -25,9 +25,9 @@ import numpy as np
 from PIL import Image
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
-SETTINGS = {  # core env, slice of the observation holding the pose error, gain, camera (distance, azimuth, elevation)
+SETTINGS = {  # core env, the observation entries holding the pose error the action acts on, gain, camera (distance, azimuth, elevation)
     "arm": ("ArmReachTwist", slice(23, 29), 4.0, (1.6, 140.0, -20.0), "arm_reach.gif"),
-    "auv": ("AUVStationKeepingTwist", slice(0, 6), 2.0, (2.8, 120.0, -25.0), "auv_station_keeping.gif"),
+    "auv": ("AUVStationKeepingTwist", jnp.array([0, 1, 2, 5]), 2.0, (2.8, 120.0, -25.0), "auv_station_keeping.gif"),
 }
 
 

@@ -133,7 +133,7 @@ def test_batched_step_equals_unbatched():
     env = gym_env("qpjax/AUVStationKeepingTwist-v0")
     core = env.core
     keys = jax.random.split(jax.random.PRNGKey(4), 2)
-    actions = jnp.array([[0.5, 0.0, -0.2, 0.0, 0.1, 0.3], [-0.3, 0.4, 0.0, 0.2, 0.0, -0.5]], jnp.float32)
+    actions = jnp.array([[0.5, 0.0, -0.2, 0.3], [-0.3, 0.4, 0.2, -0.5]], jnp.float32)
     batched = jax.jit(jax.vmap(lambda k, a: core.step(core.reset(k), a)))(keys, actions)
     for i in range(2):
         one = env._step(env._reset(keys[i]), actions[i])  # compiled by the check_env test
@@ -147,7 +147,7 @@ def test_action_wrapper_equals_task_space_env():
     registered task-space env does."""
     raw = envs.TaskSpaceAction(gym_env("qpjax/AUVStationKeeping-v0"), envs.AUVVelocityLayer, mode="velocity")
     task = gym_env("qpjax/AUVStationKeepingTwist-v0")
-    a = np.array([0.3, -0.2, 0.1, 0.0, 0.0, 0.4], np.float32)
+    a = np.array([0.3, -0.2, 0.1, 0.4], np.float32)
     o1, _ = raw.reset(seed=11)
     o2, _ = task.reset(seed=11)
     np.testing.assert_array_equal(o1, o2)
