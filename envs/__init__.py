@@ -82,8 +82,8 @@ def _make(name):
 
 
 def _make_vec(name):
-    def make_vec(num_envs=1, **kwargs):
-        return GymVectorEnv(make_core(name, **kwargs), num_envs)
+    def make_vec(num_envs=1, mesh="auto", **kwargs):
+        return GymVectorEnv(make_core(name, **kwargs), num_envs, mesh)
     return make_vec
 
 

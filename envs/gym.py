@@ -27,6 +27,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from mujoco import mjx
 
+import qpjax
 from envs.action_layer import TaskSpaceEnv
 from envs.auv_station_keeping import THRUST_SCALE, AUVStationKeeping
 
@@ -105,13 +106,24 @@ class GymEnv(gymnasium.Env):
 
 
 class GymVectorEnv(gymnasium.vector.VectorEnv):
-    """``num_envs`` envs of a pure JAX core, stepped in one jitted call on the device."""
+    """``num_envs`` envs of a pure JAX core, stepped in one jitted call on the device(s).
+
+    ``mesh``: a :func:`qpjax.sharding.batch_mesh` to split the batch over several
+    devices; ``"auto"`` (default) uses all local devices when there are several
+    and ``num_envs`` is a multiple of their number; ``None`` keeps one device.
+    """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, core, num_envs: int):
+    def __init__(self, core, num_envs: int, mesh="auto"):
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+        if isinstance(mesh, str):
+            if mesh != "auto":
+                raise ValueError(f"mesh must be a jax.sharding.Mesh, 'auto' or None, got {mesh!r}")
+            count = len(jax.local_devices())
+            mesh = qpjax.sharding.batch_mesh() if count > 1 and num_envs % count == 0 else None
+        self.mesh = mesh
         self.core = core
         self.num_envs = num_envs
         self.single_observation_space, self.single_action_space = _boxes(core)
@@ -146,8 +158,11 @@ class GymVectorEnv(gymnasium.vector.VectorEnv):
         if seed is not None:
             self._rng = jax.random.PRNGKey(seed)
         self._rng, k = jax.random.split(self._rng)
-        self.state = self._reset_fn(jax.random.split(k, self.num_envs))
+        self.state = self._reset_fn(self._place(jax.random.split(k, self.num_envs)))
         return self.state.obs, dict(self.state.metrics)
+
+    def _place(self, batch):
+        return batch if self.mesh is None else qpjax.sharding.shard_batch(batch, self.mesh)
 
     def step(self, actions):
         if self.state is None:
@@ -157,7 +172,7 @@ class GymVectorEnv(gymnasium.vector.VectorEnv):
             raise ValueError(f"actions have shape {actions.shape}; expected {self.action_space.shape}")
         self._rng, k = jax.random.split(self._rng)
         self.state, obs, reward, terminated, truncated, info = self._step_fn(
-            self.state, jax.random.split(k, self.num_envs), actions)
+            self.state, self._place(jax.random.split(k, self.num_envs)), self._place(actions))
         return obs, reward, terminated, truncated, info
 
 

@@ -14,7 +14,7 @@ from qpjax.options import SolverOptions  # noqa: E402
 from qpjax.priority import Priority, TaskWeight  # noqa: E402
 from qpjax.status import Status  # noqa: E402
 from qpjax.terms import Equality, Inequality, LeastSquares, Linear  # noqa: E402
-from qpjax import constraints, models, rotation, tasks  # noqa: E402
+from qpjax import constraints, models, rotation, sharding, tasks  # noqa: E402
 from qpjax.controllers import AUVCommand, AUVController, KinematicTreeCommand, KinematicTreeController  # noqa: E402
 
 __all__ = [
@@ -25,6 +25,7 @@ __all__ = [
     "constraints",
     "models",
     "rotation",
+    "sharding",
     "tasks",
     "Equality",
     "HierarchySolution",
