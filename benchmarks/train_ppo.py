@@ -6,8 +6,10 @@ success, final success rate.
     python benchmarks/train_ppo.py --env auv --action both --config full    # GPU
 
 ``--action task``: ``qpjax/ArmReachTwist-v0`` (TCP twist through the 2-level QP)
-or ``qpjax/AUVStationKeepingTwist-v0`` (body twist through the QP);
-``--action raw``: joint torques / thrusts. Success is measured by brax's
+or ``qpjax/AUVStationKeepingWrench-v0`` (surge/sway/heave/yaw wrench over a
+level that keeps the vehicle level); ``--action twist`` (AUV only): the body
+twist variant ``qpjax/AUVStationKeepingTwist-v0``; ``--action raw``: joint
+torques / thrusts. Success is measured by brax's
 evaluator with the policy's mean action (``deterministic_eval``):
 ``eval/episode_success`` is the fraction of eval episodes that end within tolerance (the env's ``metrics["success"]`` is 1 only at a successful last
 step). Writes ``benchmarks/results/ppo_{env}_{config}_{cpu|gpu}.json`` and ``.png``.
@@ -32,7 +34,8 @@ from benchmarks.common import environment  # noqa: E402
 from envs.brax_training import wrap_for_brax_training  # noqa: E402
 
 ENVS = {("arm", "task"): "ArmReachTwist", ("arm", "raw"): "ArmReach",
-        ("auv", "task"): "AUVStationKeepingTwist", ("auv", "raw"): "AUVStationKeeping"}
+        ("auv", "task"): "AUVStationKeepingWrench", ("auv", "twist"): "AUVStationKeepingTwist",
+        ("auv", "raw"): "AUVStationKeeping"}
 
 # PPO settings: "tiny" for the test, "small" for a CPU (minutes), "full" for one GPU
 CONFIGS = {
@@ -108,7 +111,7 @@ def plot(records, path, title):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--env", choices=["arm", "auv"], default="arm")
-    ap.add_argument("--action", choices=["task", "raw", "both"], default="both")
+    ap.add_argument("--action", choices=["task", "twist", "raw", "both"], default="both")
     ap.add_argument("--config", choices=sorted(CONFIGS), default="small")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results"))
