@@ -23,12 +23,14 @@ def plot(path: Path):
     systems = list(dict.fromkeys(r["system"] for r in rows))
     batches = sorted({r["batch"] for r in rows})
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    for name in systems:
+    for i, name in enumerate(systems):
         rs = sorted((r for r in rows if r["system"] == name), key=lambda r: r["batch"])
+        color = f"C{i % 10}"
         if "problems" in rs[0]:  # a one-at-a-time loop
-            ax.axhline(rs[0]["solves_per_s"], ls="--", lw=1, label=f"{name}", color=None)
+            ax.axhline(rs[0]["solves_per_s"], ls="--", lw=1.2, label=name, color=color)
         else:
-            ax.plot([r["batch"] for r in rs], [r["solves_per_s"] for r in rs], marker="o", ms=3, label=name)
+            ax.plot([r["batch"] for r in rs], [r["solves_per_s"] for r in rs], marker="o", ms=3, label=name,
+                    color=color)
     fl = payload.get("floor")
     if fl:
         ax.scatter([fl["batch"]], [fl["floor_solves_per_s"]], marker="*", s=80, color="k",
