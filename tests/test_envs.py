@@ -156,3 +156,20 @@ def test_action_wrapper_equals_task_space_env():
         o2, r2, *_, i2 = task.step(a)
     np.testing.assert_allclose(o1, o2, rtol=1e-5, atol=1e-6)
     assert i1["qp_status"] == i2["qp_status"] == int(qpjax.Status.SOLUTION_FOUND)
+
+
+def test_vector_action_wrapper_equals_the_layer_env_step():
+    """TaskSpaceVectorAction over the raw-thrust vector env applies, per env, the
+    thrusts that the task-space core env's own step applies."""
+    venv = gymnasium.make_vec("qpjax/AUVStationKeeping-v0", num_envs=3)  # the twist env's episode length
+    wrapped = envs.TaskSpaceVectorAction(venv, envs.AUVVelocityLayer, mode="velocity")
+    assert wrapped.action_space.shape == (3, 4)
+    wrapped.reset(seed=9)
+    before = venv.unwrapped.state
+    a = jnp.asarray(np.random.default_rng(1).uniform(-1, 1, (3, 4)), jnp.float32)
+    obs, reward, terminated, truncated, info = wrapped.step(a)
+    assert np.all(np.asarray(info["qp_status"]) == int(qpjax.Status.SOLUTION_FOUND))
+    core = gym_env("qpjax/AUVStationKeepingTwist-v0")  # compiled by the check_env test
+    for i in range(3):
+        one = core._step(jax.tree.map(lambda x: x[i], before), a[i])
+        np.testing.assert_allclose(np.asarray(obs[i]), np.asarray(one.obs), rtol=1e-6, atol=1e-8)
