@@ -173,3 +173,16 @@ def test_vector_action_wrapper_equals_the_layer_env_step():
     for i in range(3):
         one = core._step(jax.tree.map(lambda x: x[i], before), a[i])
         np.testing.assert_allclose(np.asarray(obs[i]), np.asarray(one.obs), rtol=1e-6, atol=1e-8)
+
+
+def test_layer_arguments_are_checked_early():
+    arm = gym_env("qpjax/ArmReach-v0").core
+    with pytest.raises(ValueError, match="unknown tasks \\['reach'\\]"):
+        envs.ArmTwistLayer(arm, log_weights=("reach",))
+    assert envs.ArmTwistLayer(arm, log_weights=("posture",)).action_size == 7
+    with pytest.raises(ValueError, match="mode must be 'velocity' or 'wrench'"):
+        envs.AUVVelocityLayer(gym_env("qpjax/AUVStationKeeping-v0").core, mode="thrust")
+    with pytest.raises(ValueError, match="not a multiple of the model's timestep"):
+        envs.ArmReach(control_dt=0.003)
+    with pytest.raises(ValueError, match="unknown env 'Nope'"):
+        envs.make_core("Nope")
