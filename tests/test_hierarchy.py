@@ -41,7 +41,7 @@ def _f64(tree):
 
 
 @pytest.mark.parametrize("dtype,method", list(TOL))
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=12, deadline=None, derandomize=True)  # the same examples on every CI run
 @given(structure=st.integers(0, len(STRUCTURES) - 1), seed=st.integers(0, 10**6))
 def test_random_hierarchy_matches_reference(dtype, method, structure, seed):
     levels, ineq, eq = random_hierarchy(structure, seed, dtype)
