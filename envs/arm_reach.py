@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
+from envs.common import control_steps, finish_step
 from envs.state import State
 from qpjax import models, rotation
 
@@ -50,12 +51,8 @@ class ArmReach:
     def __init__(self, control_dt: float = 0.01, episode_seconds: float = 3.0, target_range: float = 0.5):
         self.model = models.panda()
         self.mjx_model = mjx.put_model(self.model)
-        self.n_substeps = int(round(control_dt / self.model.opt.timestep))
-        if self.n_substeps < 1 or abs(self.n_substeps * self.model.opt.timestep - control_dt) > 1e-9:
-            raise ValueError(f"control_dt={control_dt} is not a multiple of the model's timestep "
-                             f"{self.model.opt.timestep}")
+        self.n_substeps, self.episode_steps = control_steps(self.model, control_dt, episode_seconds)
         self.control_dt = float(control_dt)
-        self.episode_steps = int(round(episode_seconds / control_dt))
         self.target_range = float(target_range)
         self.site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "tcp")
         self.q_home = jnp.asarray(self.model.key_qpos[0])
@@ -106,15 +103,7 @@ class ArmReach:
         ep, er = jnp.linalg.norm(e_p), jnp.linalg.norm(e_r)
         success = ((ep < SUCCESS_POSITION) & (er < SUCCESS_ORIENTATION)).astype(ep.dtype)
         reward = -ep - 0.2 * er - 1e-3 * jnp.sum((torque / self.torque_max) ** 2) + success
-        finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
-        # a diverged physics state ends the episode with a finite observation and reward
-        obs = jnp.where(finite, obs, 0.0)
-        reward = jnp.where(finite, reward, -10.0)
-        last = info["t"] >= self.episode_steps
-        metrics = dict(state.metrics, position_error=ep, orientation_error=er,
-                       success=jnp.where(last, success, 0.0), success_now=success)
-        return state.replace(pipeline_state=data, obs=obs, reward=reward,
-                             done=(~finite).astype(reward.dtype), metrics=metrics, info=info)
+        return finish_step(state, data, info, obs, reward, ep, er, success, self.episode_steps)
 
     def errors(self, data: mjx.Data, info: dict):
         """``(e_p, e_r)``: position error ``p* − p`` and orientation error ``log(R* Rᵀ)`` (world)."""

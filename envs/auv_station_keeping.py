@@ -26,6 +26,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from envs.common import control_steps, finish_step
 from envs.state import State
 from qpjax import models, rotation
 
@@ -51,17 +52,11 @@ class AUVStationKeeping:
                  target_range: float = 0.5, yaw_range: float = float(np.pi / 4)):
         self.model = models.load("rov8")
         self.mjx_model = mjx.put_model(self.model)
-        self.n_substeps = int(round(control_dt / self.model.opt.timestep))
-        if self.n_substeps < 1 or abs(self.n_substeps * self.model.opt.timestep - control_dt) > 1e-9:
-            raise ValueError(f"control_dt={control_dt} is not a multiple of the model's timestep "
-                             f"{self.model.opt.timestep}")
+        self.n_substeps, self.episode_steps = control_steps(self.model, control_dt, episode_seconds)
         self.control_dt = float(control_dt)
-        self.episode_steps = int(round(episode_seconds / control_dt))
         self.max_current = float(max_current)
         self.target_range, self.yaw_range = float(target_range), float(yaw_range)
         self.body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "hull")
-        self.thrust_low = jnp.asarray(self.model.actuator_ctrlrange[:, 0])
-        self.thrust_high = jnp.asarray(self.model.actuator_ctrlrange[:, 1])
 
     @property
     def action_size(self) -> int:
@@ -111,14 +106,7 @@ class AUVStationKeeping:
         success = ((ep < SUCCESS_POSITION) & (er < SUCCESS_ORIENTATION)).astype(ep.dtype)
         reward = (-ep - 0.5 * er - 0.05 * jnp.linalg.norm(data.qvel)
                   - 1e-3 * jnp.sum((thrust / THRUST_SCALE) ** 2) + success)
-        finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
-        obs = jnp.where(finite, obs, 0.0)
-        reward = jnp.where(finite, reward, -10.0)
-        last = info["t"] >= self.episode_steps
-        metrics = dict(state.metrics, position_error=ep, orientation_error=er,
-                       success=jnp.where(last, success, 0.0), success_now=success)
-        return state.replace(pipeline_state=data, obs=obs, reward=reward,
-                             done=(~finite).astype(reward.dtype), metrics=metrics, info=info)
+        return finish_step(state, data, info, obs, reward, ep, er, success, self.episode_steps)
 
     def pose(self, data: mjx.Data):
         return data.xpos[self.body], data.xmat[self.body].reshape(3, 3)

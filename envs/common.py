@@ -1,0 +1,29 @@
+"""What both env cores share: the control period in physics steps, and the end of
+a step (safe terminal on non-finite physics, success metrics, the new state)."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+
+def control_steps(model, control_dt: float, episode_seconds: float) -> tuple[int, int]:
+    """``(physics steps per control step, control steps per episode)``; raises if
+    ``control_dt`` is not a multiple of the model's timestep."""
+    n_substeps = int(round(control_dt / model.opt.timestep))
+    if n_substeps < 1 or abs(n_substeps * model.opt.timestep - control_dt) > 1e-9:
+        raise ValueError(f"control_dt={control_dt} is not a multiple of the model's timestep {model.opt.timestep}")
+    return n_substeps, int(round(episode_seconds / control_dt))
+
+
+def finish_step(state, data, info, obs, reward, ep, er, success, episode_steps):
+    """The stepped state. A diverged physics state ends the episode (``done``) with a
+    finite observation (zeros) and reward (−10); ``metrics["success"]`` is the
+    success at the episode's last step (0 before it), ``success_now`` the running one."""
+    finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+    obs = jnp.where(finite, obs, 0.0)
+    reward = jnp.where(finite, reward, -10.0)
+    last = info["t"] >= episode_steps
+    metrics = dict(state.metrics, position_error=ep, orientation_error=er,
+                   success=jnp.where(last, success, 0.0), success_now=success)
+    return state.replace(pipeline_state=data, obs=obs, reward=reward, done=(~finite).astype(reward.dtype),
+                         metrics=metrics, info=info)
