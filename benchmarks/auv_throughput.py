@@ -11,7 +11,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.common import environment, save, time_jax  # noqa: E402
+from benchmarks.common import environment, markdown_table, save, time_jax  # noqa: E402
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -64,10 +64,9 @@ def main():
     env = environment()
     lines = [f"# 8-thruster ROV allocation, 2 levels + thrust limits ({env['device']}, {env['cpu_count']} CPU cores, "
              f"jax {env['versions'].get('jax')}, float32, {args.iterations} iterations a level, {env['date']})", "",
-             "| batch | solves/s | µs/solve | compile s | all levels solved | partial |", "|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['batch']} | {r['solves_per_s']:.3g} | {r['us_per_solve']:.3g} | {r['compile_s']:.1f} | "
-                     f"{r['solution_found']:.3f} | {r['partial']:.3f} |")
+             *markdown_table(rows, [("batch", "batch", "d"), ("solves/s", "solves_per_s", ".3g"),
+                                    ("µs/solve", "us_per_solve", ".3g"), ("compile s", "compile_s", ".1f"),
+                                    ("all levels solved", "solution_found", ".3f"), ("partial", "partial", ".3f")])]
     save("auv_throughput", {"environment": env, "results": rows}, "\n".join(lines) + "\n")
 
 

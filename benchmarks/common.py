@@ -57,22 +57,37 @@ def time_jax(fn, *args, repeats: int = 7, min_time: float = 0.2):
     return max(first - run, 0.0), run
 
 
-def time_python(fn, repeats: int = 5, min_time: float = 0.2):
-    fn()
-    t0 = time.perf_counter(); fn(); one = time.perf_counter() - t0
+def time_python(fn, repeats: int = 5, min_time: float = 0.2, sync=None):
+    """Median seconds per call of ``fn()`` (Python loops, CPU peers; or launches on a
+    device, with ``sync()`` waiting for the device at the end of each repeat)."""
+    sync = sync or (lambda: None)
+    fn(); sync()
+    t0 = time.perf_counter(); fn(); sync(); one = time.perf_counter() - t0
     loops = max(1, int(min_time / max(one, 1e-9)))
     runs = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         for _ in range(loops):
             fn()
+        sync()
         runs.append((time.perf_counter() - t0) / loops)
     return statistics.median(runs)
 
 
-def save(name: str, payload: dict, table: str):
+def markdown_table(rows, columns) -> list[str]:
+    """Markdown lines of ``rows`` (dicts); ``columns``: (header, key, format) triples,
+    a missing key printed as "–"."""
+    lines = ["| " + " | ".join(c[0] for c in columns) + " |", "|" + "---|" * len(columns)]
+    for r in rows:
+        cells = [format(r[k], f) if r.get(k) is not None else "–" for _, k, f in columns]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def save(name: str, payload: dict, table: str, quiet: bool = False):
     RESULTS.mkdir(parents=True, exist_ok=True)
     tag = payload["environment"]["device"].split(":")[0]
     (RESULTS / f"{name}_{tag}.json").write_text(json.dumps(payload, indent=2))
     (RESULTS / f"{name}_{tag}.md").write_text(table)
-    print(table)
+    if not quiet:
+        print(table)

@@ -302,11 +302,18 @@ def main():
     batches = args.batches or ([1, 1024, 16384, 65536] if gpu else [1, 64, 1024, 16384])
     small = [b for b in batches if b <= 1024] if not gpu else batches
     rows = []
+    env = environment()
+
+    def flush(fl=None):  # saved after every system: a run stopped at a time limit keeps what it measured
+        save("peers", {"environment": env, "iterations": ITERATIONS, "results": rows, "floor": fl},
+             table(rows, env, fl), quiet=fl is None)
+
     model, c2 = panda_controller("2L")
     rows += qpjax_rows("qpjax-2L", model, c2, batches, grad=True)
-    for levels in ("1L", "3L", "2L-torque"):
-        _, c = panda_controller(levels)
-        rows += qpjax_rows(f"qpjax-{levels}", model, c, small)
+    flush()
+    rows += data_only_rows("mjx.step", c2, lambda d: mjx.step(c2.mjx_model, d), batches)
+    rows += qpax_rows(batches)
+    flush()
     from benchmarks.auv_throughput import batch_inputs as auv_inputs, rov_controller
     _, auv = rov_controller(ITERATIONS)
     solve = jax.jit(jax.vmap(auv.solve))
@@ -316,16 +323,18 @@ def main():
         rows.append(dict(system="AUV-2L", batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s,
                          us_per_solve=r_s / B * 1e6))
         print(rows[-1], flush=True)
+    flush()
+    for levels in ("1L", "3L", "2L-torque"):
+        _, c = panda_controller(levels)
+        rows += qpjax_rows(f"qpjax-{levels}", model, c, small)
+        flush()
     # the controller's MJX kinematics alone (frames, Jacobians): the part of a solve that is not QP
     rows += data_only_rows("qpjax-2L kinematics only", c2, c2.kinematics, batches)
-    rows += data_only_rows("mjx.step", c2, lambda d: mjx.step(c2.mjx_model, d), batches)
-    rows += qpax_rows(batches)
     if not gpu and not args.skip_cpu_peers:
         rows.append(mink_row(model))
         rows.append(seed_loop_row(model))
-    fl = floor(c2, batches[-1])
-    env = environment()
-    save("peers", {"environment": env, "iterations": ITERATIONS, "results": rows, "floor": fl}, table(rows, env, fl))
+    flush()
+    flush(floor(c2, batches[-1]))
 
 
 def table(rows, env, fl):
@@ -338,6 +347,8 @@ def table(rows, env, fl):
         lines.append(f"| {r['system']} | {r['batch']} | {r['solves_per_s']:.3g} | {r['us_per_solve']:.3g} | "
                      f"{r.get('compile_s', float('nan')):.1f} | {r.get('solved_fraction', float('nan')):.3f} | "
                      f"{r.get('fwd_bwd_over_fwd', float('nan')):.2f} |")
+    if fl is None:
+        return "\n".join(lines).replace("nan", "–") + "\n"
     measured = max(r["solves_per_s"] for r in rows if r["system"] == "qpjax-2L" and r["batch"] == fl["batch"])
     lines += ["", f"Floor of the 2-level solve at batch {fl['batch']} (`peers.floor`: interior-point FLOPs counted, "
               "the rest by XLA; least memory traffic = inputs + outputs; rates measured here: f32 matmul at full "

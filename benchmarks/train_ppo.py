@@ -51,10 +51,15 @@ EPISODE_SECONDS = {"tiny": {"arm": 0.2, "auv": 0.2}, "small": {"arm": 2.0, "auv"
                    "full": {"arm": 2.0, "auv": 5.0}}
 
 
-def train(env_key: str, action: str, config: str, seed: int = 0, progress=True):
-    """Train one PPO policy; returns its record (curve, time to 90 %, final success)."""
+def train(env_key: str, action: str, config: str, seed: int = 0, progress=True, timesteps=None, on_eval=None):
+    """Train one PPO policy; returns its record (curve, time to 90 %, final success).
+
+    ``timesteps`` overrides the config's budget; ``on_eval(record)`` is called
+    after every evaluation with the record so far (to save partial curves)."""
     from brax.training.agents.ppo import train as ppo
     cfg = dict(CONFIGS[config])
+    if timesteps is not None:
+        cfg["num_timesteps"] = int(timesteps)
     episode_seconds = EPISODE_SECONDS[config][env_key]
     env = envs.make_core(ENVS[(env_key, action)], episode_seconds=episode_seconds)
     base = env.env if isinstance(env, envs.TaskSpaceEnv) else env
@@ -73,6 +78,17 @@ def train(env_key: str, action: str, config: str, seed: int = 0, progress=True):
         if bar is not None:
             bar.update(int(step) - bar.n)
             bar.set_postfix(success=f"{curve[-1]['success']:.2f}")
+        if on_eval is not None:
+            on_eval(record(finished=False))
+
+    def record(finished=True):
+        reached = [c for c in curve if c["success"] >= 0.9]
+        return {"env": ENVS[(env_key, action)], "action": action, "config": config, "seed": seed,
+                "ppo": cfg, "episode_seconds": episode_seconds, "curve": list(curve),
+                "steps_to_90": reached[0]["step"] if reached else None,
+                "wall_s_to_90": reached[0]["wall_s"] if reached else None,
+                "final_success": curve[-1]["success"] if curve else None,
+                "wall_s": time.perf_counter() - t0, "finished": finished}
 
     _, _, metrics = ppo.train(
         environment=env, episode_length=base.episode_steps, wrap_env_fn=wrap_for_brax_training,
@@ -81,12 +97,7 @@ def train(env_key: str, action: str, config: str, seed: int = 0, progress=True):
         progress_fn=progress_fn, **cfg)
     if bar is not None:
         bar.close()
-    reached = [c for c in curve if c["success"] >= 0.9]
-    return {"env": ENVS[(env_key, action)], "action": action, "config": config, "seed": seed,
-            "ppo": cfg, "episode_seconds": episode_seconds, "curve": curve,
-            "steps_to_90": reached[0]["step"] if reached else None,
-            "wall_s_to_90": reached[0]["wall_s"] if reached else None,
-            "final_success": curve[-1]["success"], "wall_s": time.perf_counter() - t0}
+    return record()
 
 
 def plot(records, path, title):
@@ -114,17 +125,25 @@ def main(argv=None):
     ap.add_argument("--action", choices=["task", "twist", "raw", "both"], default="both")
     ap.add_argument("--config", choices=sorted(CONFIGS), default="small")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--timesteps", type=int, default=None, help="override the config's env-step budget")
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results"))
     args = ap.parse_args(argv)
     actions = ["task", "raw"] if args.action == "both" else [args.action]
-    records = [train(args.env, a, args.config, args.seed) for a in actions]
     env_info = environment()
     kind = "gpu" if jax.devices()[0].platform == "gpu" else "cpu"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     stem = f"ppo_{args.env}_{args.config}_{kind}"
-    (out / f"{stem}.json").write_text(json.dumps({"environment": env_info, "runs": records}, indent=1))
-    plot(records, out / f"{stem}.png", f"PPO (brax), {args.env}, {args.config} config, {env_info['device']}")
+    records = []
+
+    def write(partial=None):  # after every evaluation: a run stopped at a time limit keeps its curve
+        runs = records + ([partial] if partial is not None else [])
+        (out / f"{stem}.json").write_text(json.dumps({"environment": env_info, "runs": runs}, indent=1))
+        plot(runs, out / f"{stem}.png", f"PPO (brax), {args.env}, {args.config} config, {env_info['device']}")
+
+    for a in actions:
+        records.append(train(args.env, a, args.config, args.seed, timesteps=args.timesteps, on_eval=write))
+        write()
     for r in records:
         s90 = "not reached" if r["steps_to_90"] is None else f"{r['steps_to_90']:,} steps / {r['wall_s_to_90']:.0f} s"
         print(f"{r['env']:>24} ({r['action']}): final success {r['final_success']:.2f}, 90 %: {s90}, "
