@@ -12,13 +12,15 @@ qpjax (``jit(vmap(controller.solve))``, float32, 20 IPM iterations a level):
 * ``qpjax-2L-torque``: pose > posture with joint-force variables, dynamics
   consistency and torque limits (velocity and force outputs);
 * ``qpjax-2L fwd+bwd``: ``grad`` of a scalar of the command w.r.t. the targets;
+* ``qpjax-2L (qpax backend)``: the same controller with qpax as the level
+  solver (``SolverOptions(backend="qpax")``), the measurement behind the default;
 * ``AUV-2L``: the 8-thruster ROV, attitude (depth, roll, pitch) > body velocity, thrust limits.
 
 Beside them, same run:
 
 * ``mjx.step``: one physics step of the Panda at the same batch (the ratio);
-* ``qpax 1 QP``: qpax alone on one QP of the level's size (n = 7, 28 inequality
-  rows, 20 iterations), batched: the floor of qpjax's overhead around qpax;
+* ``qpax 1 QP`` and ``qpjax.ipm 1 QP``: each solver alone on one QP of the
+  level's size (n = 7, 28 inequality rows, 20 iterations), batched;
 * CPU only, one environment at a time in a Python loop: ``mink`` (one weighted
   level, DAQP) and the ``seed loop`` — C MuJoCo for the Jacobian, numpy for the
   level QPs, DAQP level by level, level 0 frozen with equality rows — which is
@@ -58,12 +60,12 @@ DT = 0.01
 ITERATIONS = 20
 
 
-def panda_controller(levels: str):
+def panda_controller(levels: str, backend: str = "ipm"):
     """A Panda velocity controller; ``levels`` in 1L, 2L, 3L, 2L-torque."""
     model = models.panda()
     torque = levels == "2L-torque"
     ctrl = qpjax.KinematicTreeController(model, dt=DT, force_output=torque,
-                                         options=qpjax.SolverOptions(iterations=ITERATIONS))
+                                         options=qpjax.SolverOptions(iterations=ITERATIONS, backend=backend))
     if levels == "3L":
         ctrl.add_task("reach", tasks.BodyPoseTask("tcp", position_priority=0, orientation_priority=1), priority=0)
         ctrl.add_task("posture", tasks.JointPositionTask(), priority=2, weight=0.1)
@@ -187,9 +189,12 @@ def floor(controller, B):
     return out
 
 
-def qpax_rows(batches):
-    """qpax alone on one n = 7, 28-row QP per problem (fixed iterations, as qpjax runs it)."""
+def qp_alone_rows(batches):
+    """One n = 7, 28-row QP per problem, fixed iterations, as qpjax runs it: qpax
+    alone (the floor of qpjax's overhead around qpax) and qpjax's own
+    :mod:`qpjax.ipm` alone (the same algorithm, unrolled)."""
     import qpax
+    from qpjax import ipm
     n, m = 7, 28
     rng = np.random.default_rng(0)
 
@@ -202,16 +207,21 @@ def qpax_rows(batches):
         h = rng.uniform(0.1, 2.0, size=(B, m)).astype(np.float32)
         return map(jnp.asarray, (Q, q, G, h))
 
-    solve = jax.jit(jax.vmap(lambda Q, q, G, h: qpax.solve_qp(
-        Q, q, jnp.zeros((0, n), Q.dtype), jnp.zeros((0,), Q.dtype), G, h, solver_tol=0.0,
-        max_iter=ITERATIONS)[0]))
+    solvers = {
+        "qpax 1 QP": lambda Q, q, G, h: qpax.solve_qp(
+            Q, q, jnp.zeros((0, n), Q.dtype), jnp.zeros((0,), Q.dtype), G, h, solver_tol=0.0,
+            max_iter=ITERATIONS)[0],
+        "qpjax.ipm 1 QP": lambda Q, q, G, h: ipm.solve(Q, q, G, h, ITERATIONS).x,
+    }
     rows = []
-    for B in batches:
-        args = tuple(problems(B))
-        c_s, r_s = time_jax(solve, *args, repeats=5)
-        rows.append(dict(system="qpax 1 QP", batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s,
-                         us_per_solve=r_s / B * 1e6))
-        print(rows[-1], flush=True)
+    for name, fn in solvers.items():
+        solve = jax.jit(jax.vmap(fn))
+        for B in batches:
+            args = tuple(problems(B))
+            c_s, r_s = time_jax(solve, *args, repeats=5)
+            rows.append(dict(system=name, batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s,
+                             us_per_solve=r_s / B * 1e6))
+            print(rows[-1], flush=True)
     return rows
 
 
@@ -311,8 +321,11 @@ def main():
     model, c2 = panda_controller("2L")
     rows += qpjax_rows("qpjax-2L", model, c2, batches, grad=True)
     flush()
+    _, c2_qpax = panda_controller("2L", backend="qpax")
+    rows += qpjax_rows("qpjax-2L (qpax backend)", model, c2_qpax, batches)
+    flush()
     rows += data_only_rows("mjx.step", c2, lambda d: mjx.step(c2.mjx_model, d), batches)
-    rows += qpax_rows(batches)
+    rows += qp_alone_rows(batches)
     flush()
     from benchmarks.auv_throughput import batch_inputs as auv_inputs, rov_controller
     _, auv = rov_controller(ITERATIONS)

@@ -218,7 +218,7 @@ def _solve_level_nullspace(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq
     C, d = jnp.zeros((0, n), dtype), jnp.zeros((0,), dtype)
     Q, q = _normalize_cost(Q, q)
     sol = solve_qp(Q, q, G, h, C, d, iterations=opts.iterations, tolerance=opts.tolerance,
-                   kappa=opts.gradient_kappa, proximal=opts.proximal)
+                   kappa=opts.gradient_kappa, proximal=opts.proximal, backend=opts.backend)
     x = x_base + (sol.x if G_map is None else P @ sol.x)
     residual = jnp.maximum(kkt_residual(Q, q, G, h, C, d, sol), eq_res)
     return x, residual, valid
@@ -238,7 +238,7 @@ def _solve_level_band(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq, x_p
     d = _cat([e.d for e in eq], dtype)
     Q, g = _normalize_cost(Q, g)
     sol = solve_qp(Q, g, G, h, C, d, iterations=opts.iterations, tolerance=opts.tolerance,
-                   kappa=opts.gradient_kappa, proximal=opts.proximal)
+                   kappa=opts.gradient_kappa, proximal=opts.proximal, backend=opts.backend)
     residual = kkt_residual(Q, g, G, h, C, d, sol)
     return sol.x, residual, valid
 

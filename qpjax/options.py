@@ -32,8 +32,9 @@ class SolverOptions:
             fixed cost under ``vmap``, the mode for RL throughput. Otherwise the
             maximum.
         tolerance: stop a level's solver when its KKT residual is below this
-            (qpax's own test; it cannot stop below about 1e-6). Under ``vmap``
-            every lane then runs until the slowest converges.
+            (``max`` of the stationarity, primal residual and mean
+            complementarity; qpax's own test cannot stop below about 1e-6).
+            Under ``vmap`` every lane then runs until the slowest converges.
         regularization: ``ε`` added to the diagonal entries of a level's Hessian
             that are below it, so that every variable has a cost.
         proximal: ``ρ`` added to every diagonal entry of every level's Hessian, so
@@ -55,7 +56,12 @@ class SolverOptions:
             solver's implicit gradients are taken (qpax's ``target_kappa``).
             Exact gradients need ``κ → 0``; a larger ``κ`` smooths them near
             active bounds. ``None``: 1e-8 in float64, 1e-5 in float32.
-        backend: qpax backend, ``"e"`` (explicit predictor-corrector).
+        backend: the level QP solver. ``"ipm"`` (default): qpjax's own
+            fixed-iteration predictor-corrector interior point, unrolled for small
+            dense QPs (:mod:`qpjax.ipm`; ``benchmarks/peers.py`` has the
+            numbers). ``"qpax"``: qpax's explicit backend, the reference (and the
+            solver used for a level with both equalities and inequalities,
+            which only the ``"band"`` method produces).
     """
 
     method: Method = "nullspace"
@@ -67,15 +73,15 @@ class SolverOptions:
     rank_tolerance: float | None = None
     band: float | None = None
     gradient_kappa: float | None = None
-    backend: str = "e"
+    backend: Literal["ipm", "qpax"] = "ipm"
 
     def __post_init__(self):
         if self.method not in ("nullspace", "band"):
             raise ValueError(f"method must be 'nullspace' or 'band', got {self.method!r}")
         if not isinstance(self.iterations, int) or self.iterations < 1:
             raise ValueError(f"iterations must be a positive int, got {self.iterations!r}")
-        if self.backend != "e":
-            raise ValueError("only qpax's explicit backend 'e' is supported")
+        if self.backend not in ("ipm", "qpax"):
+            raise ValueError(f"backend must be 'ipm' or 'qpax', got {self.backend!r}")
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name in ("method", "iterations", "backend") or v is None:
@@ -96,6 +102,7 @@ class SolverOptions:
             rank_tolerance=pick(self.rank_tolerance, 1e-7, 1e-3),
             band=pick(self.band, 1e-6, 1e-3),
             gradient_kappa=pick(self.gradient_kappa, 1e-8, 1e-5),
+            backend=self.backend,
         )
 
 
@@ -112,3 +119,4 @@ class ResolvedOptions:
     rank_tolerance: float
     band: float
     gradient_kappa: float
+    backend: str

@@ -1,17 +1,25 @@
-"""One convex QP, solved by qpax: the only module that imports qpax.
+"""One convex QP: the only module that calls a QP solver.
 
     minimize ½ xᵀQx + qᵀx   s.t.   G x ≤ h,   C x = d
 
 ``Q (n, n)`` positive definite, ``G (p, n)``, ``C (m, n)``. Shapes are static;
 ``p`` or ``m`` may be 0.
 
+Solvers. With inequalities and no equalities (every level of the default
+``"nullspace"`` method), ``backend="ipm"`` (default) runs qpjax's own
+fixed-iteration interior point (:mod:`qpjax.ipm`, unrolled for small dense
+problems); ``backend="qpax"`` runs qpax's explicit PDIP, the reference it is
+tested against. With equalities and inequalities (the ``"band"`` method with
+equality constraints) qpax runs in either case. Without inequalities one KKT
+solve suffices.
+
 Gradients. qpax's own ``solve_qp_primal`` returns ``x`` alone and smooths its
 gradients with a fixed ``target_kappa = 1e-3`` (6-11 % off finite differences).
-:func:`solve_qp` wraps qpax's PDIP in a ``custom_vjp`` of its own: the forward
-pass returns the duals too (the hierarchy judges convergence from its own
+Both backends here sit in a ``custom_vjp`` of qpjax's own: the forward pass
+returns the duals too (the hierarchy judges convergence from its own
 residuals), and the backward pass differentiates the KKT conditions at the
-solution relaxed to complementarity ``s_i z_i = κ`` (``qpax.relax_qp``), with
-``κ`` a solver option. At ``κ → 0`` these are the exact implicit gradients of
+solution relaxed to complementarity ``s_i z_i = κ`` (``qpax.relax_qp``, or
+:func:`qpjax.ipm.centre`), with ``κ`` a solver option. At ``κ → 0`` these are the exact implicit gradients of
 the QP; at an active bound they are discontinuous, and ``κ > 0`` replaces the
 kink by a smooth transition of width about ``√κ`` in the constraint slack.
 """
@@ -23,6 +31,8 @@ import jax
 import jax.numpy as jnp
 import qpax
 from qpax.explicit.pdip import factorize_kkt, solve_kkt_rhs
+
+from qpjax import ipm
 
 
 class QPSolution(NamedTuple):
@@ -52,10 +62,10 @@ def _kkt_solve(Q, q, C, d, proximal):
     n, m = Q.shape[0], C.shape[0]
     empty = jnp.zeros(0, q.dtype)
     if m == 0:
-        factor = jax.scipy.linalg.cho_factor(Q + proximal * jnp.eye(n, dtype=Q.dtype))
-        x = jax.scipy.linalg.cho_solve(factor, -q)
+        L = ipm.cholesky(Q + proximal * jnp.eye(n, dtype=Q.dtype))
+        x = ipm.cho_solve(L, -q)
         for _ in range(2):
-            x = x - jax.scipy.linalg.cho_solve(factor, Q @ x + q)
+            x = x - ipm.cho_solve(L, Q @ x + q)
         return QPSolution(x, empty, empty, empty)
     Q = Q + proximal * jnp.eye(n, dtype=Q.dtype)
     K = jnp.block([[Q, C.T], [C, jnp.zeros((m, m), Q.dtype)]])
@@ -114,20 +124,62 @@ def _solve_ineq_bwd(iterations, tolerance, kappa, res, cotangent):
 _solve_ineq.defvjp(_solve_ineq_fwd, _solve_ineq_bwd)
 
 
+# the relaxation towards s∘z = κ for gradients: Newton steps from the solution
+CENTRE_ITERATIONS = 6
+
+
+@partial(jax.custom_vjp, nondiff_argnums=(4, 5, 6))
+def _solve_ipm(Q, q, G, h, iterations, tolerance, kappa):
+    Q = 0.5 * (Q + Q.T)  # as qpax does: the cost sees the symmetric part of Q only
+    st = ipm.solve(Q, q, G, h, iterations, tolerance)
+    return QPSolution(st.x, st.s, st.z, jnp.zeros((0,), Q.dtype))
+
+
+def _solve_ipm_fwd(Q, q, G, h, iterations, tolerance, kappa):
+    Q = 0.5 * (Q + Q.T)
+    st = ipm.solve(Q, q, G, h, iterations, tolerance)
+    rel = ipm.centre(Q, q, G, h, st, kappa, CENTRE_ITERATIONS)
+    finite = jnp.all(jnp.isfinite(jnp.concatenate([rel.x, rel.s, rel.z])))
+    floor = jnp.sqrt(kappa)
+    xr = jnp.where(finite, rel.x, st.x)
+    sr = jnp.where(finite, rel.s, jnp.maximum(st.s, floor))
+    zr = jnp.where(finite, rel.z, jnp.maximum(st.z, floor))
+    return QPSolution(st.x, st.s, st.z, jnp.zeros((0,), Q.dtype)), (G, xr, sr, zr, Q)
+
+
+def _solve_ipm_bwd(iterations, tolerance, kappa, res, cotangent):
+    """As :func:`_solve_ineq_bwd` without equalities: ``H dx = −ḡ`` with
+    ``H = Q + Gᵀ diag(z/s) G`` at the relaxed point, ``dλ̃ = (z/s)∘(G dx)``."""
+    G, xr, sr, zr, Q = res
+    w, L = ipm.kkt_factor(Q, G, sr, zr)
+    dx = ipm.cho_solve(L, -cotangent.x)
+    dlam_t = w * (G @ dx)
+    dQ = 0.5 * (jnp.outer(dx, xr) + jnp.outer(xr, dx))
+    dG = jnp.outer(dlam_t, xr) + jnp.outer(zr, dx)
+    clean = lambda a: jnp.where(jnp.isfinite(a), a, 0.0)
+    return tuple(clean(a) for a in (dQ, dx, dG, -dlam_t))
+
+
+_solve_ipm.defvjp(_solve_ipm_fwd, _solve_ipm_bwd)
+
+
 def solve_qp(Q, q, G, h, C, d, *, iterations: int, tolerance: float | None, kappa: float,
-             proximal: float = 0.0) -> QPSolution:
+             proximal: float = 0.0, backend: str = "ipm") -> QPSolution:
     """Solve one QP (vmap it for a batch). See the module docstring.
 
     Args:
         Q: ``(n, n)``, q: ``(n,)``, G: ``(p, n)``, h: ``(p,)``, C: ``(m, n)``, d: ``(m,)``.
         iterations: interior-point iterations (exact count when ``tolerance`` is None).
-        tolerance: qpax's KKT stopping tolerance, or None for a fixed count.
+        tolerance: the solver's KKT stopping tolerance, or None for a fixed count.
         kappa: complementarity relaxation used for gradients.
         proximal: ``ρ`` added to the diagonal of ``Q`` so that it factors.
+        backend: ``"ipm"`` or ``"qpax"`` (module docstring).
     """
     if G.shape[0] == 0:
         return _kkt_solve(Q, q, C, d, proximal)
     Q = Q + proximal * jnp.eye(Q.shape[0], dtype=Q.dtype)
+    if backend == "ipm" and C.shape[0] == 0:
+        return _solve_ipm(Q, q, G, h, iterations, tolerance, kappa)
     return _solve_ineq(Q, q, C, d, G, h, iterations, tolerance, kappa)
 
 

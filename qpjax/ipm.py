@@ -1,0 +1,211 @@
+"""A fixed-iteration primal-dual interior point for many small dense QPs.
+
+    minimize ½ xᵀQx + qᵀx   s.t.   G x ≤ h          Q (n, n) ≻ 0,  G (p, n)
+
+Mehrotra's predictor-corrector (the method of qpax's explicit backend and of
+CVXOPT), written for what a controller's level QP is: a few variables
+(n = 7 … 20), a few dozen rows, thousands of problems at once under ``vmap``.
+Every step is elementwise arithmetic and small sums over the static sizes; the
+Cholesky factor of the reduced KKT matrix ``H = Q + Gᵀ diag(z/s) G`` and the two
+triangular solves are unrolled over ``n``, so there is no LAPACK / cuSOLVER call
+(batched calls of those on 7 × 7 matrices cost more in dispatch than in
+arithmetic) and XLA fuses a whole iteration over the batch into a few loops.
+``benchmarks/peers.py`` times it beside qpax on the same QP and in the same
+controllers (rows ``qpjax-2L`` and ``qpjax-2L (qpax backend)``).
+
+Each of the ``iterations`` steps (fixed count: every problem of a batch does the
+same work, nothing waits for the slowest lane):
+
+1. residuals ``r_x = Qx + q + Gᵀz``, ``r_z = Gx + s − h``, ``μ = sᵀz / p``;
+2. predictor: the Newton step of the KKT conditions with ``s∘z → 0``;
+3. centring ``σ = ((s + α ds)ᵀ(z + α dz) / sᵀz)³`` at the predictor's step ``α``;
+4. corrector: the same factor, right-hand side ``s∘z + ds∘dz − σμ``;
+5. step ``0.99 ×`` the largest that keeps ``s, z > 0`` (at most 1).
+
+:func:`centre` runs Newton steps towards ``s∘z = κ`` (the relaxed point at
+which :mod:`qpjax.qp` takes implicit gradients), and :func:`kkt_factor` /
+:func:`reduced_solve` are the linear algebra the backward pass reuses.
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+
+class IPMState(NamedTuple):
+    """Primal ``x (n,)``, slack ``s (p,)``, dual ``z (p,)`` (``s, z > 0``)."""
+
+    x: jax.Array
+    s: jax.Array
+    z: jax.Array
+
+
+def _mv(A, x):
+    """``A x`` as a fused multiply-and-sum (no ``dot``: XLA would emit a batched
+    matrix-vector call per problem under ``vmap``)."""
+    return jnp.sum(A * x[None, :], axis=1)
+
+
+def _mtv(A, y):
+    """``Aᵀ y``, likewise."""
+    return jnp.sum(A * y[:, None], axis=0)
+
+
+def _dot(a, b):
+    """``Σ a_k b_k`` over two Python lists of scalars (0 for empty lists)."""
+    out = 0.0
+    for u, v in zip(a, b):
+        out = out + u * v
+    return out
+
+
+def cholesky(H: jax.Array) -> jax.Array:
+    """Lower factor ``L (n, n)`` of ``H = L Lᵀ``, unrolled into scalar arithmetic.
+
+    Every entry is its own scalar expression, so under ``vmap`` each becomes one
+    contiguous vector over the batch and XLA fuses the whole factorisation into
+    elementwise loops (one thread per problem on a GPU). A pivot below the
+    dtype's ``tiny`` is replaced by ``tiny`` (no NaN; a singular ``H`` then gives
+    a large, finite solution that the caller's residual check rejects)."""
+    n = H.shape[-1]
+    tiny = jnp.finfo(H.dtype).tiny
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        pivot = jnp.sqrt(jnp.maximum(H[j, j] - _dot(L[j][:j], L[j][:j]), tiny))
+        L[j][j] = pivot
+        inv = 1.0 / pivot
+        for i in range(j + 1, n):
+            L[i][j] = (H[i, j] - _dot(L[i][:j], L[j][:j])) * inv
+    zero = jnp.zeros((), H.dtype)
+    return jnp.stack([jnp.stack([L[i][j] if j <= i else zero for j in range(n)]) for i in range(n)])
+
+
+def cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
+    """``x = (L Lᵀ)⁻¹ b`` for ``b (n,)`` by forward and back substitution, unrolled."""
+    n = L.shape[-1]
+    Ls = [[L[i, j] for j in range(i + 1)] for i in range(n)]
+    y = []
+    for i in range(n):
+        y.append((b[i] - _dot(Ls[i][:i], y)) / Ls[i][i])
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - _dot([Ls[k][i] for k in range(i + 1, n)], x[i + 1:])) / Ls[i][i]
+    return jnp.stack(x)
+
+
+def kkt_factor(Q, G, s, z):
+    """``(w, L)``: ``w = z/s (p,)`` and the Cholesky factor of ``H = Q + Gᵀ diag(w) G``."""
+    w = z / s
+    H = Q + jnp.sum(G[:, :, None] * (w[:, None] * G)[:, None, :], axis=0)
+    return w, cholesky(H)
+
+
+def reduced_solve(G, s, z, w, L, r_x, r_s, r_z):
+    """Newton step ``(dx, ds, dz)`` of the linearised KKT system
+
+        Q dx + Gᵀ dz = −r_x,   z∘ds + s∘dz = −r_s,   G dx + ds = −r_z
+
+    by the reduced system ``H dx = −r_x + Gᵀ((r_s − z∘r_z)/s)``."""
+    dx = cho_solve(L, -r_x + _mtv(G, (r_s - z * r_z) / s))
+    ds = -r_z - _mv(G, dx)
+    dz = -(r_s + z * ds) / s
+    return dx, ds, dz
+
+
+def _max_step(v, dv):
+    """Largest ``α ≤ 1`` with ``v + α dv ≥ 0``."""
+    ratio = jnp.where(dv < 0, -v / jnp.where(dv < 0, dv, -1.0), jnp.inf)
+    return jnp.minimum(1.0, jnp.min(ratio, initial=jnp.inf))
+
+
+def _keep_positive(v):
+    # float32 steps can round a slack or dual to 0; z/s must stay finite
+    return jnp.maximum(v, 1e3 * jnp.finfo(v.dtype).tiny)
+
+
+def _floor(v):
+    """Slacks and duals floored at ``√eps`` before a step (as qpax does): keeps
+    ``cond(H)`` within reach of the Cholesky factorisation; complementarity then
+    bottoms out near ``eps``."""
+    return jnp.maximum(v, jnp.sqrt(jnp.finfo(v.dtype).eps))
+
+
+def initialize(Q, q, G, h) -> IPMState:
+    """CVXOPT's start: ``x`` minimises ``½xᵀQx + qᵀx + ½|Gx − h|²``, then the
+    residual ``Gx − h`` shifted into the positive orthant for ``s`` and ``z``."""
+    L = cholesky(Q + jnp.sum(G[:, :, None] * G[:, None, :], axis=0))
+    x = cho_solve(L, -q + _mtv(G, h))
+    r = _mv(G, x) - h
+    shift_s = jnp.max(r)  # = −min(−r)
+    s = jnp.where(shift_s < 0, -r, -r + 1.0 + shift_s)
+    shift_z = -jnp.min(r)
+    z = jnp.where(shift_z >= 0, r + 1.0 + shift_z, r)
+    return IPMState(x, _keep_positive(s), _keep_positive(z))
+
+
+def _step(Q, q, G, h, state: IPMState) -> IPMState:
+    x, s, z = state
+    s, z = _floor(s), _floor(z)
+    p = s.shape[0]
+    r_x = _mv(Q, x) + q + _mtv(G, z)
+    r_z = _mv(G, x) + s - h
+    w, L = kkt_factor(Q, G, s, z)
+    # predictor (affine scaling)
+    dx_a, ds_a, dz_a = reduced_solve(G, s, z, w, L, r_x, s * z, r_z)
+    alpha_a = jnp.minimum(_max_step(s, ds_a), _max_step(z, dz_a))
+    sz = jnp.sum(s * z)
+    mu = sz / p
+    sigma = (jnp.sum((s + alpha_a * ds_a) * (z + alpha_a * dz_a)) / jnp.maximum(sz, jnp.finfo(sz.dtype).tiny)) ** 3
+    sigma = jnp.clip(sigma, 0.0, 1.0)
+    # corrector (same factor)
+    dx, ds, dz = reduced_solve(G, s, z, w, L, r_x, s * z + ds_a * dz_a - sigma * mu, r_z)
+    alpha = 0.99 * jnp.minimum(_max_step(s, ds), _max_step(z, dz))
+    return IPMState(x + alpha * dx, _keep_positive(s + alpha * ds), _keep_positive(z + alpha * dz))
+
+
+def residual(Q, q, G, h, state: IPMState) -> jax.Array:
+    """``max(‖Qx + q + Gᵀz‖∞, ‖Gx + s − h‖∞, sᵀz / p)``: the stopping measure."""
+    x, s, z = state
+    r_x = _mv(Q, x) + q + _mtv(G, z)
+    r_z = _mv(G, x) + s - h
+    return jnp.maximum(jnp.maximum(jnp.max(jnp.abs(r_x)), jnp.max(jnp.abs(r_z))), jnp.sum(s * z) / s.shape[0])
+
+
+def solve(Q, q, G, h, iterations: int, tolerance: float | None = None) -> IPMState:
+    """Predictor-corrector steps from :func:`initialize`.
+
+    Args:
+        Q: ``(n, n)`` positive definite, q: ``(n,)``, G: ``(p, n)``, h: ``(p,)``, ``p ≥ 1``.
+        iterations: the exact number of steps (static) when ``tolerance`` is None,
+            else the most.
+        tolerance: stop once :func:`residual` is below it. Under ``vmap`` the loop
+            then runs until the slowest problem stops (finished ones stay put).
+    """
+    state = initialize(Q, q, G, h)
+    if tolerance is None:
+        return jax.lax.fori_loop(0, iterations, lambda _, st: _step(Q, q, G, h, st), state)
+
+    def cond(carry):
+        k, st = carry
+        return (k < iterations) & (residual(Q, q, G, h, st) > tolerance)
+
+    return jax.lax.while_loop(cond, lambda c: (c[0] + 1, _step(Q, q, G, h, c[1])), (0, state))[1]
+
+
+def centre(Q, q, G, h, state: IPMState, kappa: float, iterations: int) -> IPMState:
+    """Newton steps from ``state`` towards the central-path point ``s∘z = κ``
+    (damped to keep ``s, z > 0``): the relaxed solution whose implicit
+    derivatives are smooth across active bounds."""
+
+    def step(_, st):
+        x, s, z = st
+        s, z = _floor(s), _floor(z)
+        r_x = _mv(Q, x) + q + _mtv(G, z)
+        r_z = _mv(G, x) + s - h
+        w, L = kkt_factor(Q, G, s, z)
+        dx, ds, dz = reduced_solve(G, s, z, w, L, r_x, s * z - kappa, r_z)
+        alpha = 0.99 * jnp.minimum(_max_step(s, ds), _max_step(z, dz))
+        return IPMState(x + alpha * dx, _keep_positive(s + alpha * ds), _keep_positive(z + alpha * dz))
+
+    return jax.lax.fori_loop(0, iterations, step, state)

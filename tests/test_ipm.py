@@ -1,0 +1,120 @@
+"""qpjax's own interior point (qpjax.ipm) against float64 references: NumPy's
+Cholesky, Clarabel's QP solution, qpax (the backend it replaces) and central
+finite differences for its gradients."""
+
+import clarabel
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import qpax
+import scipy.sparse as sp
+
+import qpjax
+from qpjax import ipm
+from qpjax.qp import solve_qp
+
+
+N, P, B = 5, 12, 6
+
+
+def random_qps(seed=0, n=N, p=P, batch=B):
+    """Convex QPs with a bounded feasible set (box rows plus random rows), some bounds active."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(batch, n + 1, n))
+    Q = np.einsum("bki,bkj->bij", A, A) + 0.1 * np.eye(n)
+    q = 3.0 * rng.normal(size=(batch, n))
+    eye = np.eye(n)
+    G = np.concatenate([np.broadcast_to(np.concatenate([eye, -eye]), (batch, 2 * n, n)),
+                        rng.normal(size=(batch, p - 2 * n, n))], axis=1)
+    h = rng.uniform(0.2, 1.0, size=(batch, p))
+    return Q, q, G, h
+
+
+def clarabel_x(Q, q, G, h):
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = 1e-12
+    sol = clarabel.DefaultSolver(sp.csc_matrix(np.triu(Q)), q, sp.csc_matrix(G), h,
+                                 [clarabel.NonnegativeConeT(len(h))], st).solve()
+    return np.asarray(sol.x)
+
+
+def test_cholesky_and_solve_match_numpy():
+    Q, q, _, _ = random_qps(1)
+    L = jax.vmap(ipm.cholesky)(jnp.asarray(Q))
+    np.testing.assert_allclose(L, np.linalg.cholesky(Q), rtol=1e-12, atol=1e-12)
+    x = jax.vmap(ipm.cho_solve)(L, jnp.asarray(q))
+    np.testing.assert_allclose(x, np.linalg.solve(Q, q[..., None])[..., 0], rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("dtype,tol", [(jnp.float64, 1e-8), (jnp.float32, 2e-3)])
+def test_solution_matches_clarabel_and_qpax(dtype, tol):
+    Q, q, G, h = random_qps(2)
+    ref = np.stack([clarabel_x(*(a[i] for a in (Q, q, G, h))) for i in range(B)])
+    args = [jnp.asarray(a, dtype) for a in (Q, q, G, h)]
+    x = np.asarray(jax.jit(jax.vmap(lambda *a: ipm.solve(*a, 25).x))(*args))
+    scale = 1.0 + np.max(np.abs(ref))
+    assert np.max(np.abs(x - ref)) / scale < tol
+    x_qpax = np.asarray(jax.jit(jax.vmap(lambda Q, q, G, h: qpax.solve_qp(
+        Q, q, jnp.zeros((0, N), dtype), jnp.zeros((0,), dtype), G, h, solver_tol=0.0, max_iter=25)[0]))(*args))
+    # the same algorithm: agreement with qpax is as good as either's with the reference
+    assert np.max(np.abs(x - x_qpax)) / scale < tol
+
+
+def test_tolerance_mode_stops_within_tolerance():
+    Q, q, G, h = (jnp.asarray(a) for a in random_qps(3))
+    st = jax.jit(jax.vmap(lambda *a: ipm.solve(*a, 60, tolerance=1e-9)))(Q, q, G, h)
+    res = jax.vmap(ipm.residual)(Q, q, G, h, st)
+    assert np.all(np.asarray(res) <= 1e-9)
+    ref = np.stack([clarabel_x(*(np.asarray(a[i]) for a in (Q, q, G, h))) for i in range(B)])
+    # the √eps floor on s and z (as in qpax) limits x to about 1e-6 (float64)
+    np.testing.assert_allclose(st.x, ref, atol=2e-6)
+
+
+def test_gradient_matches_finite_differences():
+    """∂/∂(Q, q, G, h) of a scalar of x, through the custom VJP (relaxed KKT point,
+    κ = 1e-10 here so that the relaxation's smoothing is below the FD error)."""
+    Q, q, G, h = (a[0] for a in random_qps(4))
+    rng = np.random.default_rng(5)
+    c = rng.normal(size=N)
+
+    def f(Q, q, G, h):
+        x = solve_qp(Q, q, G, h, jnp.zeros((0, N)), jnp.zeros((0,)), iterations=30, tolerance=None,
+                     kappa=1e-10, backend="ipm").x
+        return jnp.dot(c, x)
+
+    args = [jnp.asarray(a) for a in (Q, q, G, h)]
+    grads = jax.jit(jax.grad(f, argnums=(0, 1, 2, 3)))(*args)
+    f = jax.jit(f)
+    eps = 1e-6
+    for k, (a, g) in enumerate(zip(args, grads)):
+        flat = np.asarray(a).ravel()
+        fd = np.zeros_like(flat)
+        for i in range(flat.size):
+            up, dn = flat.copy(), flat.copy()
+            up[i] += eps
+            dn[i] -= eps
+            lift = lambda v: jnp.asarray(v.reshape(a.shape))  # noqa: E731
+            fd[i] = (f(*[lift(up) if j == k else args[j] for j in range(4)])
+                     - f(*[lift(dn) if j == k else args[j] for j in range(4)])) / (2 * eps)
+        g = np.asarray(g).ravel()
+        assert np.linalg.norm(g - fd) <= 1e-4 * (1.0 + np.linalg.norm(fd)), (k, g, fd)
+
+
+def test_backends_agree_on_a_hierarchy():
+    """The same 2-level hierarchy with bounds, solved with each backend."""
+    rng = np.random.default_rng(6)
+    n = 6
+    levels = [qpjax.LeastSquares(jnp.asarray(rng.normal(size=(3, n))), jnp.asarray(rng.normal(size=3))),
+              qpjax.LeastSquares(jnp.eye(n), jnp.asarray(rng.normal(size=n)))]
+    ineq = [qpjax.Inequality(jnp.concatenate([jnp.eye(n), -jnp.eye(n)]), jnp.full(2 * n, 0.4))]
+    sols = {b: qpjax.solve_hierarchy(levels, ineq, options=qpjax.SolverOptions(iterations=25, backend=b))
+            for b in ("ipm", "qpax")}
+    assert all(int(s.status) == qpjax.Status.SOLUTION_FOUND for s in sols.values())
+    np.testing.assert_allclose(sols["ipm"].x, sols["qpax"].x, atol=1e-8)
+
+
+def test_unknown_backend_is_an_error():
+    with pytest.raises(ValueError, match="backend"):
+        qpjax.SolverOptions(backend="osqp")
