@@ -10,12 +10,14 @@ for the jaxlib releases that have it (< 0.11). If jax was imported and used
 before qpjax, set ``XLA_FLAGS=--xla_cpu_use_fusion_emitters=false`` yourself.
 
 **Headless rendering.** On Linux without ``DISPLAY``, ``MUJOCO_GL`` defaults to
-``egl`` (MuJoCo's offscreen renderer through EGL, used by ``envs.GymEnv.render``);
-mujoco reads it when first imported. A value already set is kept.
+``egl`` (MuJoCo's offscreen renderer through EGL, used by ``envs.GymEnv.render``)
+when an EGL library is installed; mujoco reads it when first imported (and its
+import fails outright if ``MUJOCO_GL=egl`` names a library that is not there,
+as on a GPU node without ``libEGL``). A value already set is kept.
 """
-import sys
-
+import ctypes.util
 import os
+import sys
 from importlib import metadata
 
 _FLAG = "--xla_cpu_use_fusion_emitters=false"
@@ -36,5 +38,5 @@ def ensure_cpu_flags() -> None:
 
 
 def ensure_headless_gl() -> None:
-    if sys.platform == "linux" and not os.environ.get("DISPLAY"):
+    if sys.platform == "linux" and not os.environ.get("DISPLAY") and ctypes.util.find_library("EGL"):
         os.environ.setdefault("MUJOCO_GL", "egl")

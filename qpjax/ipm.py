@@ -33,6 +33,12 @@ import jax
 import jax.numpy as jnp
 
 
+# ``unroll`` of the iteration loops (``jax.lax.fori_loop``): 1 keeps one loop body
+# (short compiles); ``True`` unrolls every iteration (no loop control on the device,
+# longer compiles). ``benchmarks/peers.py`` times both on a GPU.
+LOOP_UNROLL: int | bool = 1
+
+
 class IPMState(NamedTuple):
     """Primal ``x (n,)``, slack ``s (p,)``, dual ``z (p,)`` (``s, z > 0``)."""
 
@@ -60,8 +66,39 @@ def _dot(a, b):
     return out
 
 
+# Up to this size the factorisation and solves are unrolled into scalar
+# arithmetic (O(n³) expressions); above it they loop over columns with vector
+# operations (O(n) expressions): measured on the CPU, the 14-variable torque
+# controller compiled in 57 s and ran 30 % slower fully unrolled.
+SCALAR_UNROLL_MAX_N = 10
+
+
+def _cholesky_columns(H):
+    n = H.shape[-1]
+    tiny = jnp.finfo(H.dtype).tiny
+    rows = jnp.arange(n)
+    L = jnp.zeros_like(H)
+    for j in range(n):
+        v = H[:, j] - jnp.sum(L * L[j][None, :], axis=1)  # L's columns ≥ j are still 0
+        pivot = jnp.sqrt(jnp.maximum(v[j], tiny))
+        L = L.at[:, j].set(jnp.where(rows >= j, v / pivot, 0.0))
+    return L
+
+
+def _cho_solve_columns(L, b):
+    n = L.shape[-1]
+    y = jnp.zeros_like(b)
+    for i in range(n):
+        y = y.at[i].set((b[i] - jnp.sum(L[i] * y)) / L[i, i])
+    x = jnp.zeros_like(b)
+    for i in reversed(range(n)):
+        x = x.at[i].set((y[i] - jnp.sum(L[:, i] * x)) / L[i, i])
+    return x
+
+
 def cholesky(H: jax.Array) -> jax.Array:
-    """Lower factor ``L (n, n)`` of ``H = L Lᵀ``, unrolled into scalar arithmetic.
+    """Lower factor ``L (n, n)`` of ``H = L Lᵀ``, unrolled into scalar arithmetic
+    (``n ≤ SCALAR_UNROLL_MAX_N``; column by column above).
 
     Every entry is its own scalar expression, so under ``vmap`` each becomes one
     contiguous vector over the batch and XLA fuses the whole factorisation into
@@ -69,6 +106,8 @@ def cholesky(H: jax.Array) -> jax.Array:
     dtype's ``tiny`` is replaced by ``tiny`` (no NaN; a singular ``H`` then gives
     a large, finite solution that the caller's residual check rejects)."""
     n = H.shape[-1]
+    if n > SCALAR_UNROLL_MAX_N:
+        return _cholesky_columns(H)
     tiny = jnp.finfo(H.dtype).tiny
     L = [[None] * n for _ in range(n)]
     for j in range(n):
@@ -84,6 +123,8 @@ def cholesky(H: jax.Array) -> jax.Array:
 def cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
     """``x = (L Lᵀ)⁻¹ b`` for ``b (n,)`` by forward and back substitution, unrolled."""
     n = L.shape[-1]
+    if n > SCALAR_UNROLL_MAX_N:
+        return _cho_solve_columns(L, b)
     Ls = [[L[i, j] for j in range(i + 1)] for i in range(n)]
     y = []
     for i in range(n):
@@ -184,7 +225,7 @@ def solve(Q, q, G, h, iterations: int, tolerance: float | None = None) -> IPMSta
     """
     state = initialize(Q, q, G, h)
     if tolerance is None:
-        return jax.lax.fori_loop(0, iterations, lambda _, st: _step(Q, q, G, h, st), state)
+        return jax.lax.fori_loop(0, iterations, lambda _, st: _step(Q, q, G, h, st), state, unroll=LOOP_UNROLL)
 
     def cond(carry):
         k, st = carry
@@ -208,4 +249,4 @@ def centre(Q, q, G, h, state: IPMState, kappa: float, iterations: int) -> IPMSta
         alpha = 0.99 * jnp.minimum(_max_step(s, ds), _max_step(z, dz))
         return IPMState(x + alpha * dx, _keep_positive(s + alpha * ds), _keep_positive(z + alpha * dz))
 
-    return jax.lax.fori_loop(0, iterations, step, state)
+    return jax.lax.fori_loop(0, iterations, step, state, unroll=LOOP_UNROLL)

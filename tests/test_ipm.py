@@ -40,8 +40,9 @@ def clarabel_x(Q, q, G, h):
     return np.asarray(sol.x)
 
 
-def test_cholesky_and_solve_match_numpy():
-    Q, q, _, _ = random_qps(1)
+@pytest.mark.parametrize("n", [N, 14])  # scalar-unrolled and column forms (ipm.SCALAR_UNROLL_MAX_N)
+def test_cholesky_and_solve_match_numpy(n):
+    Q, q, _, _ = random_qps(1, n=n, p=2 * n + 2)
     L = jax.vmap(ipm.cholesky)(jnp.asarray(Q))
     np.testing.assert_allclose(L, np.linalg.cholesky(Q), rtol=1e-12, atol=1e-12)
     x = jax.vmap(ipm.cho_solve)(L, jnp.asarray(q))
