@@ -8,6 +8,11 @@ reset. :class:`AutoReset` draws a fresh initial state from the env's ``reset``
 with a new key each time an episode ends, and keeps brax's episode bookkeeping
 (``steps``, ``truncation``, ``episode_done``, ``episode_metrics``). Vmap and
 episode wrappers are brax's.
+
+jax ≥ 0.11 removed ``jax.device_put_replicated``, which brax 0.14.2's PPO calls
+(seen on the GPU machine's jax 0.11.2); importing this module puts back the
+drop-in replacement from jax's pmap migration guide (a stacked copy per device,
+sharded over them) where it is missing.
 """
 
 from __future__ import annotations
@@ -17,6 +22,27 @@ import jax.numpy as jnp
 from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 
 BRAX_KEYS = ("steps", "truncation", "episode_done", "episode_metrics")
+
+
+def _device_put_replicated(x, devices):
+    """``x`` stacked once per device along a new leading axis, sharded over ``devices``."""
+    import numpy as np
+    mesh = jax.sharding.Mesh(np.array(devices), ("devices",))
+    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("devices"))
+    return jax.tree.map(lambda a: jax.device_put(jnp.stack([jnp.asarray(a)] * len(devices)), sharding), x)
+
+
+def ensure_brax_compat() -> None:
+    """Give jax back ``device_put_replicated`` where it was removed (jax ≥ 0.11)."""
+    try:
+        present = callable(getattr(jax, "device_put_replicated", None))
+    except AttributeError:
+        present = False
+    if not present:
+        jax.device_put_replicated = _device_put_replicated
+
+
+ensure_brax_compat()
 
 
 class AutoReset:

@@ -1,6 +1,7 @@
-"""qpjax's own interior point (qpjax.ipm) against float64 references: NumPy's
-Cholesky, Clarabel's QP solution, qpax (the backend it replaces) and central
-finite differences for its gradients."""
+"""qpjax's own unrolled linear algebra against float64 references: the interior
+point (qpjax.ipm) against NumPy's Cholesky, Clarabel's QP solution, qpax (the
+backend it replaces) and central finite differences; the Gram–Schmidt null-space
+projector (qpjax.nullspace) against NumPy's pseudo-inverse."""
 
 import clarabel
 import jax
@@ -11,7 +12,7 @@ import qpax
 import scipy.sparse as sp
 
 import qpjax
-from qpjax import ipm
+from qpjax import ipm, nullspace
 from qpjax.qp import solve_qp
 
 
@@ -119,3 +120,17 @@ def test_backends_agree_on_a_hierarchy():
 def test_unknown_backend_is_an_error():
     with pytest.raises(ValueError, match="backend"):
         qpjax.SolverOptions(backend="osqp")
+
+
+@pytest.mark.parametrize("r,n,rank", [(6, 7, 6), (13, 7, 7), (9, 7, 5), (13, 14, 10), (3, 7, 2)])
+def test_gram_schmidt_projector_matches_numpy_pinv(r, n, rank):
+    """Full-rank, redundant (more rows than columns) and rank-deficient stacks."""
+    rng = np.random.default_rng(r * n + rank)
+    F = rng.normal(size=(r, rank)) @ rng.normal(size=(rank, n))
+    pinv, P = nullspace.decompose(jnp.asarray(F), 1e-7, "gram_schmidt")
+    ref = np.linalg.pinv(F, rcond=1e-10)
+    np.testing.assert_allclose(pinv, ref, atol=1e-10 * (1 + np.abs(ref).max()))
+    np.testing.assert_allclose(P, np.eye(n) - ref @ F, atol=1e-10)
+    # float32 with the float32 rank tolerance: same projector to ~1e-6
+    pinv32, P32 = nullspace.decompose(jnp.asarray(F, jnp.float32), 1e-3, "gram_schmidt")
+    np.testing.assert_allclose(P32, np.eye(n) - ref @ F, atol=5e-6)

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
-from qpjax import kinematics
+from qpjax import ipm, kinematics
 from qpjax.constraints.joint import JointForceConstraint
 from qpjax.context import BuildContext, State
 from qpjax.controllers.base import (ControllerBase, as_arrays, check_params, default_params, lower_and_solve,
@@ -164,7 +164,8 @@ class BuiltKinematicTreeController:
         velocity = force = None
         if self.velocity_output:
             if v is None:
-                v = kin.qdot + dt * jnp.linalg.solve(kin.M, tau)
+                # M is SPD: the unrolled Cholesky (no LAPACK call inside a batched loop)
+                v = kin.qdot + dt * ipm.cho_solve(ipm.cholesky(kin.M), tau)
             velocity = jnp.where(ok, v, 0.0)
         if self.force_output:
             if tau is None:
