@@ -38,7 +38,7 @@ case "$1" in
     for spec in ${PPO_RUNS:-arm:task:150 arm:raw:150 auv:task:110 auv:raw:110}; do  # env:action:limit_s
       IFS=: read -r env action limit <<< "$spec"
       run "$limit" python3 benchmarks/train_ppo.py --env "$env" --action "$action" --config full \
-        --out "benchmarks/results/gpu_ppo_${env}_${action}"
+        ${PPO_TIMESTEPS:+--timesteps $PPO_TIMESTEPS} --out "benchmarks/results/gpu_ppo_${env}_${action}"
     done
     ;;
   *) echo "usage: $0 bench|minkwarp|ppo" >&2; exit 2 ;;
