@@ -8,6 +8,9 @@
 #   benchmarks/gpu_suite.sh minkwarp   # mink-warp beside qpjax (needs warp-lang, mujoco-warp, mink-warp importable)
 #   benchmarks/gpu_suite.sh ppo        # PPO, layer vs raw actions, arm and AUV (full config, time-limited)
 #
+# The GPU machine has no network: benchmarks/pack_gpu_site.sh packs what the
+# runs need into .gsite/ (carry it; the script's header has the unpack line).
+#
 # Results land in benchmarks/results/ (PPO runs in benchmarks/results/gpu_ppo_<env>_<action>/);
 # with $OUT set, the log and a tarball of them are copied there.
 set -u

@@ -321,13 +321,6 @@ def main():
     model, c2 = panda_controller("2L")
     rows += qpjax_rows("qpjax-2L", model, c2, batches, grad=True)
     flush()
-    if gpu:  # the interior point's loops unrolled: no loop control between iterations on the device
-        from qpjax import ipm
-        ipm.LOOP_UNROLL = True
-        _, c2_unrolled = panda_controller("2L")
-        rows += qpjax_rows("qpjax-2L (IPM loops unrolled)", model, c2_unrolled, batches)
-        ipm.LOOP_UNROLL = 1
-        flush()
     _, c2_qpax = panda_controller("2L", backend="qpax")
     rows += qpjax_rows("qpjax-2L (qpax backend)", model, c2_qpax, batches)
     flush()

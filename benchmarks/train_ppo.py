@@ -40,7 +40,7 @@ ENVS = {("arm", "task"): "ArmReachTwist", ("arm", "raw"): "ArmReach",
 # PPO settings: "tiny" for the test, "small" for a CPU (minutes), "full" for one GPU
 CONFIGS = {
     "tiny": dict(num_timesteps=512, num_envs=8, batch_size=8, num_minibatches=2, unroll_length=8,
-                 num_updates_per_batch=1, num_evals=2, num_eval_envs=8),
+                 num_updates_per_batch=1, num_evals=1, num_eval_envs=8),  # one eval, after training
     "small": dict(num_timesteps=300_000, num_envs=64, batch_size=64, num_minibatches=4, unroll_length=10,
                   num_updates_per_batch=4, num_evals=11, num_eval_envs=64),
     "full": dict(num_timesteps=10_000_000, num_envs=2048, batch_size=512, num_minibatches=8, unroll_length=10,

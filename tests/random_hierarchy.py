@@ -32,7 +32,9 @@ def random_hierarchy(structure_index, seed, dtype=np.float64, redundant=True, ro
             if redundant and earlier and rows >= 2:
                 A[0] = earlier[-1][0]  # a row already fixed by a higher level
             b = rng.normal(size=rows) * 2.0
-            per_row = rng.uniform() < 0.5 if row_weights is None else row_weights
+            # per-row weights on structures 0 and 2, one weight a term on 1 (by default): one
+            # pytree shape a structure, so a test module compiles each structure once
+            per_row = (structure_index != 1) if row_weights is None else row_weights
             w = rng.uniform(0.2, 3.0, size=rows) if per_row else rng.uniform(0.2, 3.0)
             terms.append(qpjax.LeastSquares(A.astype(dtype), b.astype(dtype), np.asarray(w, dtype)))
             earlier.append(A)

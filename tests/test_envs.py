@@ -129,19 +129,6 @@ def test_nan_action_gives_status_and_safe_command(arm_twist):
     assert np.max(np.abs(np.asarray(s.pipeline_state.qvel))) < 1e-3
 
 
-def test_batched_step_equals_unbatched():
-    env = gym_env("qpjax/AUVStationKeepingTwist-v0")
-    core = env.core
-    keys = jax.random.split(jax.random.PRNGKey(4), 2)
-    actions = jnp.array([[0.5, 0.0, -0.2, 0.3], [-0.3, 0.4, 0.2, -0.5]], jnp.float32)
-    batched = jax.jit(jax.vmap(lambda k, a: core.step(core.reset(k), a)))(keys, actions)
-    for i in range(2):
-        one = env._step(env._reset(keys[i]), actions[i])  # compiled by the check_env test
-        np.testing.assert_allclose(np.asarray(batched.obs[i]), np.asarray(one.obs), rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(np.asarray(batched.pipeline_state.ctrl[i]), np.asarray(one.pipeline_state.ctrl),
-                                   rtol=1e-9, atol=1e-9)
-
-
 def test_action_wrapper_equals_task_space_env():
     """The Gymnasium ActionWrapper over the raw-thrust env steps exactly as the
     registered task-space env does."""
@@ -160,7 +147,8 @@ def test_action_wrapper_equals_task_space_env():
 
 def test_vector_action_wrapper_equals_the_layer_env_step():
     """TaskSpaceVectorAction over the raw-thrust vector env applies, per env, the
-    thrusts that the task-space core env's own step applies."""
+    thrusts that the task-space core env's own step applies: the batched layer
+    equals the unbatched one."""
     venv = gymnasium.make_vec("qpjax/AUVStationKeeping-v0", num_envs=3)  # the twist env's episode length
     wrapped = envs.TaskSpaceVectorAction(venv, envs.AUVVelocityLayer, mode="velocity")
     assert wrapped.action_space.shape == (3, 4)

@@ -192,8 +192,9 @@ def test_closed_loop_limits_hold(panda, closed_loop):
     """An unreachable pose and a posture beyond the joint limits: every limit holds."""
     c, run = closed_loop
     p = c.init_params()
-    p["reach"] = p["reach"]._replace(position=jnp.array([1.5, 0.8, 1.2]), position_gain=jnp.asarray(50.0))
-    p["posture"] = p["posture"]._replace(target=jnp.asarray(panda.jnt_range[:, 1] + 1.0), gain=jnp.asarray(50.0))
+    p["reach"] = p["reach"]._replace(position=np.array([1.5, 0.8, 1.2]), position_gain=np.asarray(50.0))
+    p["posture"] = p["posture"]._replace(target=panda.jnt_range[:, 1] + 1.0, gain=np.asarray(50.0))
+    p = jax.tree.map(jnp.asarray, p)  # the same types as the pose scenario: no second compilation
     pos_err, rot_err, qpos, qvel, status, force = map(np.asarray, run(c.make_data(panda.key_qpos[0]), p))
     assert np.all(np.isfinite(qpos)) and np.all(status != qpjax.Status.NO_SOLUTION)
     vmax = np.array([2.175] * 4 + [2.61] * 3)

@@ -18,7 +18,9 @@ from benchmarks import train_ppo  # noqa: E402
 
 def test_tiny_ppo_through_the_action_layer_runs():
     record = train_ppo.train("auv", "task", "tiny", seed=0, progress=False)
-    assert len(record["curve"]) == 2  # the initial eval and one after training
+    # one evaluation, after training (brax compiles its evaluator a second time for
+    # the initial eval's parameters, ~40 s on CI's CPU, so the tiny config skips it)
+    assert len(record["curve"]) == 1
     assert record["curve"][-1]["step"] >= train_ppo.CONFIGS["tiny"]["num_timesteps"]
     for c in record["curve"]:
         assert np.isfinite(c["reward"]) and np.isfinite(c["position_error"])
