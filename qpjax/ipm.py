@@ -33,12 +33,6 @@ import jax
 import jax.numpy as jnp
 
 
-# ``unroll`` of the iteration loops (``jax.lax.fori_loop``): 1 keeps one loop body
-# (short compiles); ``True`` unrolls every iteration (no loop control on the device,
-# longer compiles). ``benchmarks/peers.py`` times both on a GPU.
-LOOP_UNROLL: int | bool = 1
-
-
 class IPMState(NamedTuple):
     """Primal ``x (n,)``, slack ``s (p,)``, dual ``z (p,)`` (``s, z > 0``)."""
 
@@ -225,7 +219,7 @@ def solve(Q, q, G, h, iterations: int, tolerance: float | None = None) -> IPMSta
     """
     state = initialize(Q, q, G, h)
     if tolerance is None:
-        return jax.lax.fori_loop(0, iterations, lambda _, st: _step(Q, q, G, h, st), state, unroll=LOOP_UNROLL)
+        return jax.lax.fori_loop(0, iterations, lambda _, st: _step(Q, q, G, h, st), state)
 
     def cond(carry):
         k, st = carry
@@ -249,4 +243,4 @@ def centre(Q, q, G, h, state: IPMState, kappa: float, iterations: int) -> IPMSta
         alpha = 0.99 * jnp.minimum(_max_step(s, ds), _max_step(z, dz))
         return IPMState(x + alpha * dx, _keep_positive(s + alpha * ds), _keep_positive(z + alpha * dz))
 
-    return jax.lax.fori_loop(0, iterations, step, state, unroll=LOOP_UNROLL)
+    return jax.lax.fori_loop(0, iterations, step, state)
