@@ -1,6 +1,6 @@
 """How should a level keep what the levels above achieved? A measured answer.
 
-Methods, on the same random hierarchies (tests/random_hierarchy.py: 2-4 levels,
+Methods, on the same random hierarchies (qpjax/testing/random_hierarchy.py: 2-4 levels,
 rank-deficient and redundant tasks, active bounds, equality constraints):
 
 * ``nullspace``: ``x = x*_{k-1} + P z``, ``P`` the projector onto the null space
@@ -35,8 +35,8 @@ import numpy as np  # noqa: E402
 
 import qpjax  # noqa: E402
 from qpjax.qp import solve_qp  # noqa: E402
-from tests.random_hierarchy import STRUCTURES, random_hierarchy  # noqa: E402
-from tests.reference import reference_hierarchy  # noqa: E402
+from qpjax.testing.random_hierarchy import STRUCTURES, random_hierarchy  # noqa: E402
+from qpjax.testing.reference import reference_hierarchy  # noqa: E402
 
 
 def equality_freezing(levels, ineq, eq, iterations=25):

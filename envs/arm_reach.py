@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
-from envs.common import control_steps, finish_step
+from envs.common import clip_action, control_steps, finish_step
 from envs.state import State
 from qpjax import models, rotation
 
@@ -92,7 +92,7 @@ class ArmReach:
         return State(data, obs, zero, zero, metrics, info)
 
     def step(self, state: State, action: jax.Array) -> State:
-        return self.step_torque(state, jnp.clip(action, -1.0, 1.0) * self.torque_max)
+        return self.step_torque(state, clip_action(action) * self.torque_max)
 
     def step_torque(self, state: State, torque: jax.Array) -> State:
         """Step with joint torques in N·m (clamped to the motors' range by MuJoCo)."""

@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from envs.common import control_steps, finish_step
+from envs.common import clip_action, control_steps, finish_step
 from envs.state import State
 from qpjax import models, rotation
 
@@ -93,7 +93,7 @@ class AUVStationKeeping:
         return State(data, obs, zero, zero, metrics, info)
 
     def step(self, state: State, action: jax.Array) -> State:
-        return self.step_thrust(state, jnp.clip(action, -1.0, 1.0) * THRUST_SCALE)
+        return self.step_thrust(state, clip_action(action) * THRUST_SCALE)
 
     def step_thrust(self, state: State, thrust: jax.Array) -> State:
         """Step with thrusts in newtons (clamped to each thruster's range by MuJoCo)."""

@@ -15,13 +15,22 @@ def control_steps(model, control_dt: float, episode_seconds: float) -> tuple[int
     return n_substeps, int(round(episode_seconds / control_dt))
 
 
+def clip_action(action):
+    """The action clipped to ``[−1, 1]``; a non-finite entry (NaN from a diverged
+    policy) is 0."""
+    return jnp.clip(jnp.where(jnp.isfinite(action), action, 0.0), -1.0, 1.0)
+
+
 def finish_step(state, data, info, obs, reward, ep, er, success, episode_steps):
     """The stepped state. A diverged physics state ends the episode (``done``) with a
-    finite observation (zeros) and reward (−10); ``metrics["success"]`` is the
+    finite observation (zeros), reward (−10) and metrics (zero errors, no
+    success); ``metrics["success"]`` is the
     success at the episode's last step (0 before it), ``success_now`` the running one."""
     finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
     obs = jnp.where(finite, obs, 0.0)
     reward = jnp.where(finite, reward, -10.0)
+    ep, er = jnp.where(finite, ep, 0.0), jnp.where(finite, er, 0.0)  # metrics stay finite; done says why
+    success = jnp.where(finite, success, 0.0)
     last = info["t"] >= episode_steps
     metrics = dict(state.metrics, position_error=ep, orientation_error=er,
                    success=jnp.where(last, success, 0.0), success_now=success)

@@ -34,7 +34,7 @@ import numpy as np
 
 from qpjax import nullspace
 from qpjax.options import ResolvedOptions, SolverOptions
-from qpjax.qp import kkt_residual, solve_qp
+from qpjax.qp import kkt_residual, row_violation, solve_qp
 from qpjax.status import Status
 from qpjax.terms import Equality, Inequality, LeastSquares, Linear
 
@@ -188,12 +188,25 @@ def _solve_level_nullspace(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq
     ``Q = P H P + P E P + μ (I − P)``: the range part of ``z`` is decoupled (no
     cost term or constraint sees it) and given the curvature ``μ`` of the level's
     costs so that it stays well-conditioned; it does not move ``x``. ``E`` is the
-    seed's ``ε`` on the small diagonal entries of ``P H P``."""
+    seed's ``ε`` on the small diagonal entries of ``P H P``.
+
+    ``frozen`` holds the rows to keep at their value at ``x_prev``: the cost rows
+    of every level above and the constraint rows frozen as active there. An
+    inequality row that ``F`` holds constant (``|G_i P| ≤ rank_tolerance``) is
+    dropped from the QP, where it would be a row without an interior; the
+    answer is checked against every row in ``x`` afterwards.
+
+    Returns ``(x, residual, valid, z, s)``, ``z, s (p,)`` the QP's duals and
+    slacks of the inequality rows (global rows first)."""
     H, g, valid = _cost_matrices(lv, n, dtype)
     F = _stack([e.C for e in glob_eq] + list(frozen) + [e.C for e in lv.equalities], n, dtype)
     rhs = _cat([e.d - e.C @ x_prev for e in glob_eq]
                + [jnp.zeros(A.shape[0], dtype) for A in frozen]
                + [e.d - e.C @ x_prev for e in lv.equalities], dtype)
+    # unit rows: the rank tolerance is then per row, whatever the scale of each level
+    F_norm = jax.lax.stop_gradient(jnp.sqrt(jnp.sum(F * F, axis=1)))
+    F_scale = jnp.where(F_norm > 0, 1.0 / jnp.where(F_norm > 0, F_norm, 1.0), 0.0)
+    F, rhs = F * F_scale[:, None], rhs * F_scale
     if F.shape[0] == 0:
         x_base, eq_res = x_prev, jnp.zeros((), dtype)
         Q = _regularize(H, opts)
@@ -202,7 +215,7 @@ def _solve_level_nullspace(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq
         pinv, P = nullspace.decompose(F, opts.rank_tolerance)
         delta = pinv @ rhs
         x_base = x_prev + delta
-        eq_res = jnp.max(jnp.abs(F @ delta - rhs)) / (1.0 + jnp.max(jnp.abs(rhs)))
+        eq_res = jnp.max(jnp.abs(F @ delta - rhs) / (1.0 + jnp.abs(rhs)))
         PHP = P @ H @ P
         E = _regularize(PHP, opts) - PHP
         mu = 1.0 + jnp.trace(H) / n
@@ -210,18 +223,26 @@ def _solve_level_nullspace(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq
         G_map = P
     q = H @ x_base + g
     q = q if G_map is None else P @ q
+    Q, q = _normalize_cost(Q, q)
     ineq = list(glob_ineq) + list(lv.inequalities)
     G_x = _stack([t.G for t in ineq], n, dtype)
     h_x = _cat([t.h for t in ineq], dtype)
-    G = G_x if G_map is None else G_x @ P
     h = h_x - G_x @ x_base
+    if G_map is None:
+        G = G_x
+    else:
+        G = G_x @ P
+        held = jnp.max(jnp.abs(G), axis=1, initial=0.0) <= opts.rank_tolerance
+        G = jnp.where(held[:, None], 0.0, G)
+        h = jnp.where(held, 1.0, h)
     C, d = jnp.zeros((0, n), dtype), jnp.zeros((0,), dtype)
-    Q, q = _normalize_cost(Q, q)
     sol = solve_qp(Q, q, G, h, C, d, iterations=opts.iterations, tolerance=opts.tolerance,
-                   kappa=opts.gradient_kappa, proximal=opts.proximal, backend=opts.backend)
+                   kappa=opts.kappa, proximal=opts.proximal, backend=opts.backend,
+                   rank_tolerance=opts.rank_tolerance)
     x = x_base + (sol.x if G_map is None else P @ sol.x)
     residual = jnp.maximum(kkt_residual(Q, q, G, h, C, d, sol), eq_res)
-    return x, residual, valid
+    residual = jnp.maximum(residual, row_violation(G_x, h_x, x))
+    return x, residual, valid, sol.z, sol.s
 
 
 def _solve_level_band(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype):
@@ -238,9 +259,10 @@ def _solve_level_band(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq, x_p
     d = _cat([e.d for e in eq], dtype)
     Q, g = _normalize_cost(Q, g)
     sol = solve_qp(Q, g, G, h, C, d, iterations=opts.iterations, tolerance=opts.tolerance,
-                   kappa=opts.gradient_kappa, proximal=opts.proximal, backend=opts.backend)
+                   kappa=opts.kappa, proximal=opts.proximal, backend=opts.backend,
+                   rank_tolerance=opts.rank_tolerance)
     residual = kkt_residual(Q, g, G, h, C, d, sol)
-    return sol.x, residual, valid
+    return sol.x, residual, valid, sol.z, sol.s
 
 
 def _normalize_rows(terms):
@@ -254,8 +276,38 @@ def _normalize_rows(terms):
     return tuple(out)
 
 
+def _drop_open_rows(terms):
+    """Inequality rows with ``h = +inf`` (no limit) become ``0 x ≤ 1``: always met,
+    they never reach the solver's arithmetic."""
+    out = []
+    for t in terms:
+        free = jnp.isposinf(t.h)
+        out.append(Inequality(jnp.where(free[:, None], 0.0, t.G), jnp.where(free, 1.0, t.h)))
+    return tuple(out)
+
+
 def _cleaned_terms(terms):
     return tuple(type(t)(*[_clean(a) for a in t]) for t in terms)
+
+
+def _active_rows(G, score, n):
+    """The global inequality rows frozen for the levels below: up to ``n`` rows
+    (no more can be independent) of the highest ``score``, zero rows where the
+    score is 0. ``(min(p, n), n)``."""
+    k = min(G.shape[0], n)
+    top, idx = jax.lax.top_k(jax.lax.stop_gradient(score), k)
+    return G[idx] * (top > 0).astype(G.dtype)[:, None]
+
+
+def _update_active(score, z, s, ok, opts: ResolvedOptions):
+    """Mark the global rows strongly active at a solved level: dual ``z_i`` above
+    ``active_tolerance`` and above ``s_i`` (the slack). Strict complementarity
+    makes such a row active at *every* optimum of the level, so freezing it as
+    an equality changes no level's solution set, and gives the levels below a
+    feasible set with a relative interior. The score is the largest dual seen."""
+    z, s = jax.lax.stop_gradient(z), jax.lax.stop_gradient(s)
+    strong = ok & (z > opts.active_tolerance) & (z > s)
+    return jnp.where(strong, jnp.maximum(score, z), score)
 
 
 def full_precision(fn):
@@ -293,7 +345,10 @@ def solve_hierarchy(
     Returns:
         :class:`HierarchySolution`. Never NaN: a level whose inputs are not
         finite, whose weights are negative, or whose QP did not reach the status
-        tolerance is not solved.
+        tolerance (every row of its KKT conditions, and every constraint row in
+        ``x``, relative to its own size: :func:`qpjax.qp.kkt_residual`) is not
+        solved. An inequality bound ``h_i = +inf`` means no constraint (the row
+        is dropped); ``−inf`` or NaN in any input is invalid.
 
     Every array may carry batch axes through ``jax.vmap``; the structure (number
     of levels, term types, shapes) is static, every value is traced.
@@ -316,7 +371,7 @@ def solve_hierarchy(
     opts = options.resolved(dtype)
     cast = lambda terms: tuple(type(t)(*[jnp.asarray(a, dtype) for a in t]) for t in terms)
 
-    glob_ineq, glob_eq = cast(inequalities), cast(equalities)
+    glob_ineq, glob_eq = _drop_open_rows(cast(inequalities)), cast(equalities)
     glob_ok = _finite(*[a for t in glob_ineq + glob_eq for a in t])
     glob_ineq, glob_eq = _normalize_rows(_cleaned_terms(glob_ineq)), _normalize_rows(_cleaned_terms(glob_eq))
     solve_level = _solve_level_nullspace if opts.method == "nullspace" else _solve_level_band
@@ -324,13 +379,18 @@ def solve_hierarchy(
     fallback = jnp.zeros((n,), dtype) if fallback is None else _clean(jnp.asarray(fallback, dtype))
     x_prev = jnp.zeros((n,), dtype)
     frozen: list[jax.Array] = []
+    G_glob = _stack([t.G for t in glob_ineq], n, dtype)
+    active_score = jnp.zeros((G_glob.shape[0],), dtype)
+    freeze_active = opts.method == "nullspace" and opts.freeze_active and G_glob.shape[0] > 0
     level_x, solved, converged, residuals = [], [], [], []
     for lv in split:
         lv = _Level(*(cast(group) for group in lv))
+        lv = lv._replace(inequalities=_drop_open_rows(lv.inequalities))
         level_ok = glob_ok & _finite(*[a for grp in lv for t in grp for a in t])
         lv = _Level(*(_cleaned_terms(group) for group in lv))
         lv = lv._replace(inequalities=_normalize_rows(lv.inequalities), equalities=_normalize_rows(lv.equalities))
-        x, residual, valid = solve_level(opts, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype)
+        held = frozen + ([_active_rows(G_glob, active_score, n)] if freeze_active else [])
+        x, residual, valid, z, s = solve_level(opts, lv, held, glob_ineq, glob_eq, x_prev, n, dtype)
         conv = residual <= opts.status_tolerance
         ok = level_ok & valid & conv & jnp.all(jnp.isfinite(x))
         x = jnp.where(ok, x, x_prev)
@@ -341,6 +401,9 @@ def solve_hierarchy(
         residuals.append(jnp.where(jnp.isfinite(residual), residual, jnp.inf))
         x_prev = x
         frozen.extend(t.A for t in lv.costs)
+        if freeze_active:
+            p = G_glob.shape[0]
+            active_score = _update_active(active_score, z[:p], s[:p], ok, opts)
 
     solved = jnp.stack(solved)
     levels_solved = jnp.sum(jnp.cumprod(solved.astype(jnp.int32))).astype(jnp.int32)

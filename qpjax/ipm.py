@@ -20,7 +20,12 @@ same work, nothing waits for the slowest lane):
 2. predictor: the Newton step of the KKT conditions with ``s∘z → 0``;
 3. centring ``σ = ((s + α ds)ᵀ(z + α dz) / sᵀz)³`` at the predictor's step ``α``;
 4. corrector: the same factor, right-hand side ``s∘z + ds∘dz − σμ``;
-5. step ``0.99 ×`` the largest that keeps ``s, z > 0`` (at most 1).
+5. step ``0.95 ×`` the largest that keeps ``s, z > 0`` (at most 1).
+
+The iterate returned is the one of least :func:`residual` seen: in float32 a
+nearly flat cost direction with an active bound can make the last iterates
+cycle (measured on Panda pose levels: residual 1e-4 → 4e-2 → 2e-3 → 5e-4 with
+period 4), and the last iterate is then not the best one.
 
 :func:`centre` runs Newton steps towards ``s∘z = κ`` (the relaxed point at
 which :mod:`qpjax.qp` takes implicit gradients), and :func:`kkt_factor` /
@@ -159,11 +164,24 @@ def _keep_positive(v):
     return jnp.maximum(v, 1e3 * jnp.finfo(v.dtype).tiny)
 
 
+SIGMA_POWER = 3  # Mehrotra's centring exponent
+# Fraction of the largest positive step taken. At 0.99 the iterates of a level with
+# one free direction between two opposite bounds bounced from bound to bound for
+# ~18 of 20 iterations (servo arm, posture level); at 0.95 the same level
+# converges in 20, and every level of 1024 2-level Panda controllers is solved.
+STEP_FRACTION = 0.95
+FLOOR_F32 = 1e-5
+
+
 def _floor(v):
-    """Slacks and duals floored at ``√eps`` before a step (as qpax does): keeps
-    ``cond(H)`` within reach of the Cholesky factorisation; complementarity then
-    bottoms out near ``eps``."""
-    return jnp.maximum(v, jnp.sqrt(jnp.finfo(v.dtype).eps))
+    """Slacks and duals floored before a step, so that ``z/s`` and ``cond(H)`` stay
+    within reach of the Cholesky factorisation: at ``√eps`` in float64 (as qpax
+    does), at ``FLOOR_F32 = 1e-5`` in float32. (At float32's ``√eps = 3.4e-4`` an
+    active bound's slack cannot fall below ~1e-4, which left level costs 1 %
+    off the optimum at a residual of 1e-4 on Panda pose levels; at 1e-5 the
+    residual reaches 3e-6.)"""
+    eps = jnp.finfo(v.dtype).eps
+    return jnp.maximum(v, FLOOR_F32 if jnp.finfo(v.dtype).bits <= 32 else jnp.sqrt(eps))
 
 
 def initialize(Q, q, G, h) -> IPMState:
@@ -191,11 +209,11 @@ def _step(Q, q, G, h, state: IPMState) -> IPMState:
     alpha_a = jnp.minimum(_max_step(s, ds_a), _max_step(z, dz_a))
     sz = jnp.sum(s * z)
     mu = sz / p
-    sigma = (jnp.sum((s + alpha_a * ds_a) * (z + alpha_a * dz_a)) / jnp.maximum(sz, jnp.finfo(sz.dtype).tiny)) ** 3
+    sigma = (jnp.sum((s + alpha_a * ds_a) * (z + alpha_a * dz_a)) / jnp.maximum(sz, jnp.finfo(sz.dtype).tiny)) ** SIGMA_POWER
     sigma = jnp.clip(sigma, 0.0, 1.0)
     # corrector (same factor)
     dx, ds, dz = reduced_solve(G, s, z, w, L, r_x, s * z + ds_a * dz_a - sigma * mu, r_z)
-    alpha = 0.99 * jnp.minimum(_max_step(s, ds), _max_step(z, dz))
+    alpha = STEP_FRACTION * jnp.minimum(_max_step(s, ds), _max_step(z, dz))
     return IPMState(x + alpha * dx, _keep_positive(s + alpha * ds), _keep_positive(z + alpha * dz))
 
 
@@ -212,14 +230,24 @@ def solve(Q, q, G, h, iterations: int, tolerance: float | None = None) -> IPMSta
 
     Args:
         Q: ``(n, n)`` positive definite, q: ``(n,)``, G: ``(p, n)``, h: ``(p,)``, ``p ≥ 1``.
-        iterations: the exact number of steps (static) when ``tolerance`` is None,
-            else the most.
+        iterations: the exact number of steps (static) when ``tolerance`` is None
+            (the iterate of least residual is returned), else the most.
         tolerance: stop once :func:`residual` is below it. Under ``vmap`` the loop
             then runs until the slowest problem stops (finished ones stay put).
     """
     state = initialize(Q, q, G, h)
     if tolerance is None:
-        return jax.lax.fori_loop(0, iterations, lambda _, st: _step(Q, q, G, h, st), state)
+        def body(_, carry):
+            st, best, best_r = carry
+            st = _step(Q, q, G, h, st)
+            r = residual(Q, q, G, h, st)
+            better = r <= best_r  # NaN compares False: a NaN iterate never replaces a finite one
+            best = jax.tree.map(lambda a, b: jnp.where(better, a, b), st, best)
+            return st, best, jnp.where(better, r, best_r)
+
+        r0 = residual(Q, q, G, h, state)
+        r0 = jnp.where(jnp.isfinite(r0), r0, jnp.inf)
+        return jax.lax.fori_loop(0, iterations, body, (state, state, r0))[1]
 
     def cond(carry):
         k, st = carry

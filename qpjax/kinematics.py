@@ -1,5 +1,7 @@
 """Kinematics and dynamics of a kinematic tree from MJX: the only module that calls MJX.
 
+Every output is in the dtype of ``data.qpos``.
+
 From an ``mjx.Data`` with ``qpos``/``qvel`` set, :func:`compute` runs MJX's
 position and velocity stages (kinematics, COM, composite inertia, RNE) and
 returns, for a static list of frames (bodies or sites) and a static group of
@@ -15,6 +17,7 @@ controlled joints, everything the tasks and constraints need:
 * ``q (nc,)``, ``qdot (nc,)`` of the controlled joints.
 """
 
+import copy
 from typing import NamedTuple
 
 import jax
@@ -79,8 +82,23 @@ def joint_dofs(model: mujoco.MjModel, joints) -> tuple[list[int], list[int]]:
     return [int(model.jnt_dofadr[j]) for j in ids], [int(model.jnt_qposadr[j]) for j in ids]
 
 
-def put_model(model: mujoco.MjModel) -> mjx.Model:
-    return mjx.put_model(model)
+def controller_model(model: mujoco.MjModel) -> mujoco.MjModel:
+    """A copy of ``model`` with what a controller does not need made MJX-compatible.
+
+    A controller reads kinematics, the inertia matrix and bias forces (MJX's
+    position and velocity stages) and nothing of the physics step: the copy
+    has Euler integration (MJX rejects ``integrator="implicit"``), contacts
+    and other constraints disabled, no geom collides (mesh geoms then need no
+    collision support), and no noslip iterations. Bodies, joints, inertias,
+    sites and actuators are unchanged, so an ``mjx.Data`` of the original
+    model (a simulation with contacts) is a valid input."""
+    m = copy.deepcopy(model)
+    m.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    m.opt.noslip_iterations = 0
+    m.geom_contype[:] = 0
+    m.geom_conaffinity[:] = 0
+    return m
 
 
 def _stages(m: mjx.Model, d: mjx.Data) -> mjx.Data:
@@ -117,8 +135,10 @@ def compute(m: mjx.Model, d: mjx.Data, frames: tuple[Frame, ...], dofs: tuple[in
         M = jnp.zeros((nc, nc), d.qpos.dtype)
         bias = jnp.zeros((nc,), d.qpos.dtype)
     stack = lambda xs, shape: jnp.stack(xs) if xs else jnp.zeros((0,) + shape, d.qpos.dtype)
-    return Kinematics(stack(pos, (3,)), stack(rot, (3, 3)), stack(jac, (6, nc)), M, bias,
-                      d.qpos[np.asarray(qpos_idx)], d.qvel[dofs])
+    kin = Kinematics(stack(pos, (3,)), stack(rot, (3, 3)), stack(jac, (6, nc)), M, bias,
+                     d.qpos[np.asarray(qpos_idx)], d.qvel[dofs])
+    # in the dtype of the state (MJX may compute in the model's float64 under x64)
+    return jax.tree.map(lambda a: a.astype(d.qpos.dtype), kin)
 
 
 class VehicleKinematics(NamedTuple):
@@ -165,4 +185,5 @@ def compute_vehicle(m: mjx.Model, d: mjx.Data, frames: tuple[Frame, ...], body: 
     B = jnp.concatenate([force, torque], axis=1).T
     qv = d.qvel[dof:dof + 6]
     twist = jnp.concatenate([qv[:3], R_b @ qv[3:]])  # free joint: linear in world, angular in body
-    return VehicleKinematics(jnp.stack(pos), jnp.stack(rot), twist, B, d.ctrl[np.asarray(actuators)])
+    kin = VehicleKinematics(jnp.stack(pos), jnp.stack(rot), twist, B, d.ctrl[np.asarray(actuators)])
+    return jax.tree.map(lambda a: a.astype(dtype), kin)

@@ -52,16 +52,30 @@ class SolverOptions:
             ``None``: 1e-7 in float64, 1e-3 in float32.
         band: half-width of the freezing band (``"band"``). ``None``: 1e-6 in
             float64, 1e-3 in float32.
-        gradient_kappa: complementarity relaxation ``s z = κ`` at which the
-            solver's implicit gradients are taken (qpax's ``target_kappa``).
-            Exact gradients need ``κ → 0``; a larger ``κ`` smooths them near
-            active bounds. ``None``: 1e-8 in float64, 1e-5 in float32.
+        gradient: how a level's implicit gradients are taken.
+            ``"active_set"`` (default): exactly, at the solution, with the rows
+            of dual above slack as equalities (every matrix of the size of the
+            level's cost: right in float32 also with many active bounds).
+            ``"relaxed"``: at the point relaxed to complementarity ``s z = κ``
+            (``gradient_kappa``), smooth across active bounds; its weights
+            ``z/s`` grow without bound as ``κ → 0``.
+        gradient_kappa: ``κ`` of ``gradient="relaxed"`` (qpax's
+            ``target_kappa``). ``None``: 1e-8 in float64, 1e-5 in float32.
         backend: the level QP solver. ``"ipm"`` (default): qpjax's own
             fixed-iteration predictor-corrector interior point, unrolled for small
             dense QPs (:mod:`qpjax.ipm`; ``benchmarks/peers.py`` has the
             numbers). ``"qpax"``: qpax's explicit backend, the reference (and the
             solver used for a level with both equalities and inequalities,
             which only the ``"band"`` method produces).
+        freeze_active: (``"nullspace"``) a global inequality row strongly
+            active at a solved level (dual above ``active_tolerance`` and above
+            its slack) is frozen at its value for the levels below, beside the
+            cost rows. It is active at every optimum of that level (strict
+            complementarity), so the levels' solution sets are the same; without
+            it a saturated level leaves the level below a feasible set with no
+            interior, which a float32 interior point cannot solve.
+        active_tolerance: the dual (in the level's normalized cost units, rows
+            of unit max-norm) above which a row counts as strongly active.
     """
 
     method: Method = "nullspace"
@@ -74,6 +88,9 @@ class SolverOptions:
     band: float | None = None
     gradient_kappa: float | None = None
     backend: Literal["ipm", "qpax"] = "ipm"
+    gradient: Literal["active_set", "relaxed"] = "active_set"
+    freeze_active: bool = True
+    active_tolerance: float = 1e-3
 
     def __post_init__(self):
         if self.method not in ("nullspace", "band"):
@@ -82,9 +99,11 @@ class SolverOptions:
             raise ValueError(f"iterations must be a positive int, got {self.iterations!r}")
         if self.backend not in ("ipm", "qpax"):
             raise ValueError(f"backend must be 'ipm' or 'qpax', got {self.backend!r}")
+        if self.gradient not in ("active_set", "relaxed"):
+            raise ValueError(f"gradient must be 'active_set' or 'relaxed', got {self.gradient!r}")
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name in ("method", "iterations", "backend") or v is None:
+            if f.name in ("method", "iterations", "backend", "gradient", "freeze_active") or v is None:
                 continue
             if not v > 0:
                 raise ValueError(f"{f.name} must be > 0, got {v!r}")
@@ -103,12 +122,20 @@ class SolverOptions:
             band=pick(self.band, 1e-6, 1e-3),
             gradient_kappa=pick(self.gradient_kappa, 1e-8, 1e-5),
             backend=self.backend,
+            gradient=self.gradient,
+            freeze_active=self.freeze_active,
+            active_tolerance=self.active_tolerance,
         )
 
 
 @dataclass(frozen=True)
 class ResolvedOptions:
     """:class:`SolverOptions` with every dtype-dependent default filled in."""
+
+    @property
+    def kappa(self) -> float | None:
+        """The gradient relaxation handed to the QP solver (None: active set)."""
+        return self.gradient_kappa if self.gradient == "relaxed" else None
 
     method: Method
     iterations: int
@@ -120,3 +147,6 @@ class ResolvedOptions:
     band: float
     gradient_kappa: float
     backend: str
+    gradient: str
+    freeze_active: bool
+    active_tolerance: float

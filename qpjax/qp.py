@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import qpax
 from qpax.explicit.pdip import factorize_kkt, solve_kkt_rhs
 
-from qpjax import ipm
+from qpjax import ipm, nullspace
 
 
 class QPSolution(NamedTuple):
@@ -128,32 +128,71 @@ _solve_ineq.defvjp(_solve_ineq_fwd, _solve_ineq_bwd)
 CENTRE_ITERATIONS = 6
 
 
-@partial(jax.custom_vjp, nondiff_argnums=(4, 5, 6))
-def _solve_ipm(Q, q, G, h, iterations, tolerance, kappa):
+def _active_set_adjoint(Q, G, s, z, g, rank_tolerance):
+    """``(dx, dλ̃, z_a)`` of the exact implicit gradient at the solution.
+
+    The rows with ``z_i > s_i`` (and ``z_i`` above the dtype's noise) are the
+    active set ``A``; the adjoint of the KKT conditions with ``G_A`` as
+    equalities is
+
+        dx = −Z (Zᵀ Q Z)⁻¹ Zᵀ ḡ,    dλ̃_A = −(G_A⁺)ᵀ (ḡ + Q dx),    dλ̃_i = 0 (i ∉ A)
+
+    with ``Z`` the null space of ``G_A`` (its projector ``P``, so
+    ``dx = −P (P Q P + c (I − P))⁻¹ P ḡ``). At most ``n`` rows can be
+    independent: the ``min(p, n)`` of largest ``z`` are kept, the rest of the
+    active rows are linearly dependent on them in every non-degenerate case.
+    Unlike the relaxed system ``Q + Gᵀ diag(z/s) G``, whose weights reach 1e30
+    in float32 at active bounds, every matrix here is of the size of ``Q``."""
+    p, n = G.shape
+    k = min(p, n)
+    tiny = 1e2 * jnp.finfo(Q.dtype).eps
+    active = (z > s) & (z > tiny)
+    top, idx = jax.lax.top_k(jnp.where(active, z, 0.0), k)
+    chosen = (top > 0).astype(Q.dtype)
+    G_a = G[idx] * chosen[:, None]
+    pinv, P = nullspace.decompose(G_a, rank_tolerance)
+    c = 1.0 + jnp.trace(Q) / n
+    L = ipm.cholesky(P @ Q @ P + c * (jnp.eye(n, dtype=Q.dtype) - P))
+    dx = -P @ ipm.cho_solve(L, P @ g)
+    dlam_a = -(pinv.T @ (g + Q @ dx)) * chosen
+    dlam_t = jnp.zeros((p,), Q.dtype).at[idx].add(dlam_a)
+    return dx, dlam_t, jnp.where(active, z, 0.0)
+
+
+@partial(jax.custom_vjp, nondiff_argnums=(4, 5, 6, 7))
+def _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance):
     Q = 0.5 * (Q + Q.T)  # as qpax does: the cost sees the symmetric part of Q only
     st = ipm.solve(Q, q, G, h, iterations, tolerance)
     return QPSolution(st.x, st.s, st.z, jnp.zeros((0,), Q.dtype))
 
 
-def _solve_ipm_fwd(Q, q, G, h, iterations, tolerance, kappa):
+def _solve_ipm_fwd(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance):
     Q = 0.5 * (Q + Q.T)
     st = ipm.solve(Q, q, G, h, iterations, tolerance)
+    sol = QPSolution(st.x, st.s, st.z, jnp.zeros((0,), Q.dtype))
+    if kappa is None:
+        return sol, (G, st.x, st.s, st.z, Q)
     rel = ipm.centre(Q, q, G, h, st, kappa, CENTRE_ITERATIONS)
     finite = jnp.all(jnp.isfinite(jnp.concatenate([rel.x, rel.s, rel.z])))
     floor = jnp.sqrt(kappa)
     xr = jnp.where(finite, rel.x, st.x)
     sr = jnp.where(finite, rel.s, jnp.maximum(st.s, floor))
     zr = jnp.where(finite, rel.z, jnp.maximum(st.z, floor))
-    return QPSolution(st.x, st.s, st.z, jnp.zeros((0,), Q.dtype)), (G, xr, sr, zr, Q)
+    return sol, (G, xr, sr, zr, Q)
 
 
-def _solve_ipm_bwd(iterations, tolerance, kappa, res, cotangent):
-    """As :func:`_solve_ineq_bwd` without equalities: ``H dx = −ḡ`` with
-    ``H = Q + Gᵀ diag(z/s) G`` at the relaxed point, ``dλ̃ = (z/s)∘(G dx)``."""
+def _solve_ipm_bwd(iterations, tolerance, kappa, rank_tolerance, res, cotangent):
+    """As :func:`_solve_ineq_bwd` without equalities. ``kappa=None``: the exact
+    active-set adjoint (:func:`_active_set_adjoint`); else ``H dx = −ḡ`` with
+    ``H = Q + Gᵀ diag(z/s) G`` at the point relaxed to ``s∘z = κ`` and
+    ``dλ̃ = (z/s)∘(G dx)``."""
     G, xr, sr, zr, Q = res
-    w, L = ipm.kkt_factor(Q, G, sr, zr)
-    dx = ipm.cho_solve(L, -cotangent.x)
-    dlam_t = w * (G @ dx)
+    if kappa is None:
+        dx, dlam_t, zr = _active_set_adjoint(Q, G, sr, zr, cotangent.x, rank_tolerance)
+    else:
+        w, L = ipm.kkt_factor(Q, G, sr, zr)
+        dx = ipm.cho_solve(L, -cotangent.x)
+        dlam_t = w * (G @ dx)
     dQ = 0.5 * (jnp.outer(dx, xr) + jnp.outer(xr, dx))
     dG = jnp.outer(dlam_t, xr) + jnp.outer(zr, dx)
     clean = lambda a: jnp.where(jnp.isfinite(a), a, 0.0)
@@ -163,38 +202,56 @@ def _solve_ipm_bwd(iterations, tolerance, kappa, res, cotangent):
 _solve_ipm.defvjp(_solve_ipm_fwd, _solve_ipm_bwd)
 
 
-def solve_qp(Q, q, G, h, C, d, *, iterations: int, tolerance: float | None, kappa: float,
-             proximal: float = 0.0, backend: str = "ipm") -> QPSolution:
+def solve_qp(Q, q, G, h, C, d, *, iterations: int, tolerance: float | None, kappa: float | None,
+             proximal: float = 0.0, backend: str = "ipm", rank_tolerance: float = 1e-7) -> QPSolution:
     """Solve one QP (vmap it for a batch). See the module docstring.
 
     Args:
         Q: ``(n, n)``, q: ``(n,)``, G: ``(p, n)``, h: ``(p,)``, C: ``(m, n)``, d: ``(m,)``.
         iterations: interior-point iterations (exact count when ``tolerance`` is None).
         tolerance: the solver's KKT stopping tolerance, or None for a fixed count.
-        kappa: complementarity relaxation used for gradients.
+        kappa: complementarity relaxation used for gradients; None: the exact
+            active-set gradient (``backend="ipm"``; qpax then relaxes to 1e-8).
         proximal: ``ρ`` added to the diagonal of ``Q`` so that it factors.
         backend: ``"ipm"`` or ``"qpax"`` (module docstring).
+        rank_tolerance: of the active rows, for the active-set gradient.
     """
     if G.shape[0] == 0:
         return _kkt_solve(Q, q, C, d, proximal)
     Q = Q + proximal * jnp.eye(Q.shape[0], dtype=Q.dtype)
     if backend == "ipm" and C.shape[0] == 0:
-        return _solve_ipm(Q, q, G, h, iterations, tolerance, kappa)
-    return _solve_ineq(Q, q, C, d, G, h, iterations, tolerance, kappa)
+        return _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance)
+    return _solve_ineq(Q, q, C, d, G, h, iterations, tolerance, 1e-8 if kappa is None else kappa)
 
 
 def kkt_residual(Q, q, G, h, C, d, sol: QPSolution) -> jax.Array:
-    """Largest relative KKT residual of ``sol``: stationarity, primal feasibility
-    and complementarity, each scaled by the size of the data it involves."""
+    """Largest relative KKT residual of ``sol``, row by row: every component of
+    stationarity, every inequality and equality row and every complementarity
+    product is measured against the size of the data it involves itself, so a
+    large entry elsewhere (a huge bound, a large cost) can never hide a wrong
+    one.
+
+    * stationarity ``|Qx + q + Gᵀz + Cᵀy|_j / (1 + (|Q||x| + |q| + |Gᵀ||z| + |Cᵀ||y|)_j)``;
+    * feasibility ``max(G_i x − h_i, 0) / (1 + |h_i| + (|G||x|)_i)``, equalities alike;
+    * complementarity ``z_i max(h_i − G_i x, 0) / (1 + |xᵀQx| + |qᵀx|)``: each
+      term of the duality gap against the objective's size.
+    """
     x, s, z, y = sol
-    inf = lambda v: jnp.max(jnp.abs(v), initial=0.0)
-    Qx = Q @ x
-    stat = Qx + q + G.T @ z + C.T @ y
-    r_stat = inf(stat) / (1.0 + jnp.maximum(jnp.maximum(inf(Qx), inf(q)), inf(G.T @ z)))
+    inf = lambda v: jnp.max(v, initial=0.0)
+    ax, az, ay = jnp.abs(x), jnp.abs(z), jnp.abs(y)
+    stat = Q @ x + q + G.T @ z + C.T @ y
+    stat_scale = 1.0 + jnp.abs(Q) @ ax + jnp.abs(q) + jnp.abs(G).T @ az + jnp.abs(C).T @ ay
+    r_stat = inf(jnp.abs(stat) / stat_scale)
     Gx = G @ x
-    r_ineq = jnp.max(jnp.maximum(Gx - h, 0.0), initial=0.0) / (1.0 + inf(h))
-    r_eq = inf(C @ x - d) / (1.0 + inf(d))
-    # complementarity with the true slack of the returned x
+    r_ineq = inf(jnp.maximum(Gx - h, 0.0) / (1.0 + jnp.abs(h) + jnp.abs(G) @ ax))
+    r_eq = inf(jnp.abs(C @ x - d) / (1.0 + jnp.abs(d) + jnp.abs(C) @ ax))
     slack = jnp.maximum(h - Gx, 0.0)
-    r_comp = inf(jnp.maximum(z, 0.0) * slack) / (1.0 + inf(h) + inf(Qx) + inf(q))
+    objective = 1.0 + jnp.abs(x @ (Q @ x)) + jnp.abs(q @ x)
+    r_comp = inf(jnp.maximum(z, 0.0) * slack) / objective
     return jnp.max(jnp.stack([r_stat, r_ineq, r_eq, r_comp]))
+
+
+def row_violation(G, h, x) -> jax.Array:
+    """Largest relative violation ``max(G_i x − h_i, 0) / (1 + |h_i| + (|G||x|)_i)``
+    of the rows ``G x ≤ h`` (0 for no rows)."""
+    return jnp.max(jnp.maximum(G @ x - h, 0.0) / (1.0 + jnp.abs(h) + jnp.abs(G) @ jnp.abs(x)), initial=0.0)

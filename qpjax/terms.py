@@ -37,8 +37,9 @@ class Linear(NamedTuple):
 
 
 class Inequality(NamedTuple):
-    """Constraint ``G x ≤ h``. A disabled row is a row of zeros with a finite
-    ``h ≥ 0``: ``inf`` bounds break the solver's gradients.
+    """Constraint ``G x ≤ h``. A row with ``h = +inf`` is no constraint (the
+    hierarchy drops it, gradients included); a row of zeros with ``h ≥ 0`` is
+    also always met.
 
     Attributes:
         G: ``(p, n)``.

@@ -11,7 +11,7 @@ from mujoco import mjx
 import qpjax
 from qpjax import constraints as C
 from qpjax import tasks as T
-from tests.reference import reference_hierarchy, solve_qp64
+from qpjax.testing.reference import reference_hierarchy, solve_qp64
 
 
 def random_pose(rng):

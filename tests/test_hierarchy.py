@@ -1,5 +1,5 @@
 """solve_hierarchy against a float64 Clarabel reference that freezes each level
-with explicit equalities (tests/reference.py)."""
+with explicit equalities (qpjax/testing/reference.py)."""
 
 import jax
 import jax.numpy as jnp
@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import qpjax
-from tests.random_hierarchy import STRUCTURES, random_hierarchy
-from tests.reference import reference_hierarchy
+from qpjax.testing.random_hierarchy import STRUCTURES, random_hierarchy
+from qpjax.testing.reference import reference_hierarchy
 
 OPTIONS = {
     "nullspace": qpjax.SolverOptions(method="nullspace", iterations=25),

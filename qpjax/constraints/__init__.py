@@ -1,6 +1,6 @@
 """Constraints: each lowers to inequality rows ``G x ≤ h`` that hold on every level."""
 
-from qpjax.constraints.base import UNBOUNDED, Constraint, ConstraintRows
+from qpjax.constraints.base import Constraint, ConstraintRows
 from qpjax.constraints.body import BodyVelocityConstraint
 from qpjax.constraints.thrust import ThrustLimitConstraint, ThrustRateConstraint
 from qpjax.constraints.joint import (JointAccelerationConstraint, JointForceConstraint, JointPositionConstraint,
@@ -9,5 +9,5 @@ from qpjax.constraints.joint import (JointAccelerationConstraint, JointForceCons
 __all__ = [
     "BodyVelocityConstraint", "Constraint", "ConstraintRows", "JointAccelerationConstraint",
     "JointForceConstraint", "JointPositionConstraint", "JointVelocityConstraint", "ThrustLimitConstraint",
-    "ThrustRateConstraint", "UNBOUNDED",
+    "ThrustRateConstraint",
 ]

@@ -1,6 +1,7 @@
 """What a constraint is: static configuration that lowers, given traced params
 (limits) and the state, to inequality rows ``Σ_var G_var x_var ≤ h`` that hold on
-every level. Disabled rows are zero rows with a finite bound (never ``inf``)."""
+every level. A limit of ``±inf`` (no limit) gives ``h = +inf``, a row that
+:func:`qpjax.solve_hierarchy` drops."""
 
 from typing import Any, NamedTuple
 
@@ -8,8 +9,6 @@ import jax
 
 from qpjax.context import BuildContext, State
 from qpjax.variables import JOINT_VELOCITY
-
-UNBOUNDED = 1e6  # a finite stand-in for "no limit": inf breaks the solver's gradients
 
 
 class ConstraintRows(NamedTuple):

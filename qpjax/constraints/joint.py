@@ -1,9 +1,19 @@
 """Joint constraints (DESIGN §3), on all controlled joints or a subset.
 
-Defaults come from the model: joint ranges (``jnt_range``), velocity limits from
-the custom numeric ``velocity_limit`` (one value per joint of the model, in
-joint order), force limits from ``actuatorfrcrange`` or else the
-``ctrlrange × gear`` of the motors on the joint. Every limit is a traced param.
+Defaults come from the model; every limit is a traced param, and ``±inf``
+means no limit (the row is dropped by :func:`qpjax.solve_hierarchy`):
+
+* position: ``jnt_range`` of limited joints; a joint with ``limited="false"``
+  (a continuous hinge) has none;
+* velocity: the custom numeric ``velocity_limit`` (one value per hinge/slide
+  joint of the model, in joint order), or ``max_velocity=`` given to the
+  constraint; MJCF has no velocity-limit attribute of its own;
+* force: the joint's ``actuatorfrcrange`` if set; else the sum over the
+  actuators on the joint of ``gear × forcerange`` for an actuator with a
+  ``forcerange``, or ``gear × gain × ctrlrange`` for a direct force actuator
+  (``<motor>``: fixed gain, no bias, no dynamics); a position or velocity servo
+  without ``forcerange`` (whose ``ctrlrange`` is an angle or a speed) gives no
+  force limit.
 """
 
 from typing import NamedTuple
@@ -13,7 +23,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from qpjax.constraints.base import UNBOUNDED, Constraint, ConstraintRows
+from qpjax.constraints.base import Constraint, ConstraintRows
 from qpjax.context import BuildContext, State
 from qpjax.variables import JOINT_FORCE, JOINT_VELOCITY
 
@@ -39,7 +49,7 @@ def model_position_limits(ctx: BuildContext, idx):
         if m.jnt_limited[j]:
             lo.append(m.jnt_range[j, 0]); hi.append(m.jnt_range[j, 1])
         else:
-            lo.append(-UNBOUNDED); hi.append(UNBOUNDED)
+            lo.append(-np.inf); hi.append(np.inf)
     return np.asarray(lo), np.asarray(hi)
 
 
@@ -58,6 +68,26 @@ def model_velocity_limits(ctx: BuildContext, idx):
     return np.asarray([data[hinge_slide.index(j)] for j in _joint_ids(ctx, idx)])
 
 
+def _is_force_actuator(m: mujoco.MjModel, a: int) -> bool:
+    """A direct force actuator (``<motor>``): force = gain × ctrl, no bias, no dynamics."""
+    return (m.actuator_gaintype[a] == int(mujoco.mjtGain.mjGAIN_FIXED)
+            and m.actuator_biastype[a] == int(mujoco.mjtBias.mjBIAS_NONE)
+            and m.actuator_dyntype[a] == int(mujoco.mjtDyn.mjDYN_NONE))
+
+
+def actuator_force_range(m: mujoco.MjModel, a: int):
+    """``(lo, hi)`` of the joint force actuator ``a`` can apply, or None if unknown
+    (module docstring)."""
+    gear = m.actuator_gear[a, 0]
+    if m.actuator_forcelimited[a]:
+        r = gear * m.actuator_forcerange[a]
+    elif m.actuator_ctrllimited[a] and _is_force_actuator(m, a):
+        r = gear * m.actuator_gainprm[a, 0] * m.actuator_ctrlrange[a]
+    else:
+        return None
+    return float(np.min(r)), float(np.max(r))
+
+
 def model_force_limits(ctx: BuildContext, idx):
     m = ctx.model
     lo, hi = [], []
@@ -66,13 +96,12 @@ def model_force_limits(ctx: BuildContext, idx):
             lo.append(m.jnt_actfrcrange[j, 0]); hi.append(m.jnt_actfrcrange[j, 1])
             continue
         acts = [a for a in range(m.nu) if m.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_JOINT)
-                and m.actuator_trnid[a, 0] == j and m.actuator_ctrllimited[a]]
-        if not acts:
-            lo.append(-UNBOUNDED); hi.append(UNBOUNDED)
+                and m.actuator_trnid[a, 0] == j]
+        ranges = [actuator_force_range(m, a) for a in acts]
+        if not acts or any(r is None for r in ranges):
+            lo.append(-np.inf); hi.append(np.inf)
             continue
-        g = [m.actuator_gear[a, 0] for a in acts]
-        lo.append(sum(min(g_ * m.actuator_ctrlrange[a, 0], g_ * m.actuator_ctrlrange[a, 1]) for a, g_ in zip(acts, g)))
-        hi.append(sum(max(g_ * m.actuator_ctrlrange[a, 0], g_ * m.actuator_ctrlrange[a, 1]) for a, g_ in zip(acts, g)))
+        lo.append(sum(r[0] for r in ranges)); hi.append(sum(r[1] for r in ranges))
     return np.asarray(lo), np.asarray(hi)
 
 

@@ -132,7 +132,7 @@ class BuiltAUVController:
     def __init__(self, builder: AUVController, variables: Variables):
         self.ctx, self.spec, self.options, self.variables = builder.ctx, builder.spec, builder.options, variables
         self.model = builder.ctx.model
-        self.mjx_model = mjx.put_model(self.model)
+        self.mjx_model = mjx.put_model(kinematics.controller_model(self.model))
         self.frames = tuple(self.ctx.frames.values())
         self.thrusters = self.ctx.thrusters
         self._defaults = default_params(self.spec, self.ctx)

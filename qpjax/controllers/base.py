@@ -135,10 +135,16 @@ def default_params(spec: ControllerSpec, ctx) -> dict:
 
 
 def make_data(mjx_model, qpos=None, qvel=None):
-    """An ``mjx.Data`` of ``mjx_model`` with ``qpos``/``qvel`` set (defaults: ``qpos0``, 0)."""
+    """An ``mjx.Data`` of ``mjx_model`` with ``qpos``/``qvel`` set (defaults: ``qpos0``, 0).
+
+    Its floating-point fields take the dtype of ``qpos`` when given (float32
+    ``qpos`` gives a float32 state also under ``jax_enable_x64``)."""
     from mujoco import mjx
     d = mjx.make_data(mjx_model)
     if qpos is not None:
+        qpos = jnp.asarray(qpos)
+        if jnp.issubdtype(qpos.dtype, jnp.floating) and qpos.dtype != d.qpos.dtype:
+            d = jax.tree.map(lambda a: a.astype(qpos.dtype) if jnp.issubdtype(a.dtype, jnp.floating) else a, d)
         d = d.replace(qpos=jnp.asarray(qpos, d.qpos.dtype))
     if qvel is not None:
         d = d.replace(qvel=jnp.asarray(qvel, d.qvel.dtype))
@@ -150,9 +156,22 @@ def as_arrays(params: dict, dtype=None) -> dict:
     return jax.tree.map(lambda a: jnp.asarray(a, dtype), params)
 
 
-def lower_and_solve(spec: ControllerSpec, variables: Variables, params: dict, state, options: SolverOptions,
-                    equalities=()):
-    """Lower every task and constraint and solve the hierarchy (a HierarchySolution)."""
+class LoweredHierarchy(NamedTuple):
+    """A controller's hierarchy at one state: what :func:`qpjax.solve_hierarchy` gets.
+
+    Attributes:
+        levels: highest priority first, each a list of :class:`LeastSquares`.
+        inequalities: the constraints' rows, one :class:`Inequality` per constraint.
+        equalities: the controller's own equalities (dynamics consistency).
+    """
+
+    levels: list
+    inequalities: list
+    equalities: tuple
+
+
+def lower(spec: ControllerSpec, variables: Variables, params: dict, state, equalities=()) -> LoweredHierarchy:
+    """Lower every task and constraint to hierarchy terms over the stacked variables."""
     dtype = state.kin.pos.dtype
     prioritized = []
     for name, entry in spec.tasks.items():
@@ -163,11 +182,17 @@ def lower_and_solve(spec: ControllerSpec, variables: Variables, params: dict, st
             prioritized.append((prio, LeastSquares(A, term.b, term.weight)))
     if not prioritized:
         raise ValueError("the controller has no task")
-    levels = levels_by_priority(prioritized)
     inequalities = []
     for name, c in spec.constraints.items():
         rows = c.rows(params[name], state)
         inequalities.append(Inequality(variables.assemble(rows.blocks, rows.h.shape[0], dtype), rows.h))
-    sol = solve_hierarchy(levels, inequalities, equalities, options=options,
-                          fallback=jnp.zeros((variables.n,), dtype))
-    return sol
+    return LoweredHierarchy(levels_by_priority(prioritized), inequalities, tuple(equalities))
+
+
+def lower_and_solve(spec: ControllerSpec, variables: Variables, params: dict, state, options: SolverOptions,
+                    equalities=()):
+    """Lower every task and constraint and solve the hierarchy (a HierarchySolution)."""
+    h = lower(spec, variables, params, state, equalities)
+    dtype = state.kin.pos.dtype
+    return solve_hierarchy(h.levels, h.inequalities, h.equalities, options=options,
+                           fallback=jnp.zeros((variables.n,), dtype))

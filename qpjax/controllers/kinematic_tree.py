@@ -35,9 +35,9 @@ from mujoco import mjx
 from qpjax import ipm, kinematics
 from qpjax.constraints.joint import JointForceConstraint
 from qpjax.context import BuildContext, State
-from qpjax.controllers.base import (ControllerBase, as_arrays, check_params, default_params, lower_and_solve,
-                                    make_data, used_variables)
-from qpjax.hierarchy import full_precision
+from qpjax.controllers.base import (ControllerBase, LoweredHierarchy, as_arrays, check_params, default_params,
+                                    lower, make_data, used_variables)
+from qpjax.hierarchy import full_precision, solve_hierarchy
 from qpjax.options import SolverOptions
 from qpjax.status import Status
 from qpjax.terms import Equality
@@ -123,7 +123,7 @@ class BuiltKinematicTreeController:
         self.velocity_output, self.force_output = builder.velocity_output, builder.force_output
         self.include_bias = builder.include_bias
         self.model = builder.ctx.model
-        self.mjx_model = mjx.put_model(self.model)
+        self.mjx_model = mjx.put_model(kinematics.controller_model(self.model))
         self.frames = tuple(self.ctx.frames.values())
         self.joints = self.ctx.joints
         self._defaults = default_params(self.spec, self.ctx)
@@ -142,9 +142,7 @@ class BuiltKinematicTreeController:
         return kinematics.compute(self.mjx_model, data, self.frames, self.ctx.dofs, self.ctx.qpos_idx,
                                   self.need_dynamics)
 
-    @full_precision
-    def solve(self, params: dict, data: mjx.Data) -> KinematicTreeCommand:
-        """One control step for one robot; pure (jit, vmap and grad it)."""
+    def _lower(self, params: dict, data: mjx.Data):
         check_params(self._defaults, params)
         kin = self.kinematics(data)
         dtype = kin.q.dtype
@@ -157,7 +155,22 @@ class BuiltKinematicTreeController:
             C = var.assemble({JOINT_VELOCITY: -kin.M / dt, JOINT_FORCE: jnp.eye(var.size, dtype=dtype)},
                              var.size, dtype)
             equalities = (Equality(C, -kin.M @ kin.qdot / dt),)
-        sol = lower_and_solve(self.spec, var, params, state, self.options, equalities)
+        return kin, lower(self.spec, var, params, state, equalities)
+
+    @full_precision
+    def hierarchy(self, params: dict, data: mjx.Data) -> LoweredHierarchy:
+        """The hierarchy that :meth:`solve` hands to :func:`qpjax.solve_hierarchy` at
+        this state, over the stacked variables (:attr:`variables`): to inspect a
+        controller or check it against another solver."""
+        return self._lower(params, data)[1]
+
+    @full_precision
+    def solve(self, params: dict, data: mjx.Data) -> KinematicTreeCommand:
+        """One control step for one robot; pure (jit, vmap and grad it)."""
+        kin, h = self._lower(params, data)
+        var, dt = self.variables, self.ctx.dt
+        sol = solve_hierarchy(h.levels, h.inequalities, h.equalities, options=self.options,
+                              fallback=jnp.zeros((var.n,), kin.q.dtype))
         ok = sol.status != Status.NO_SOLUTION
         v = var.get(sol.x, JOINT_VELOCITY) if JOINT_VELOCITY in var else None
         tau = var.get(sol.x, JOINT_FORCE) if JOINT_FORCE in var else None
@@ -166,10 +179,13 @@ class BuiltKinematicTreeController:
             if v is None:
                 # M is SPD: the unrolled Cholesky (no LAPACK call inside a batched loop)
                 v = kin.qdot + dt * ipm.cho_solve(ipm.cholesky(kin.M), tau)
-            velocity = jnp.where(ok, v, 0.0)
+            velocity = jnp.where(ok & jnp.isfinite(v), v, 0.0)
         if self.force_output:
             if tau is None:
                 tau = kin.M @ (v - kin.qdot) / dt
             tau = jnp.where(ok, tau, 0.0)
-            force = tau + kin.bias if self.include_bias else tau
+            # non-finite states (NaN qpos/qvel) give a non-finite bias: never in a command
+            bias = jnp.where(jnp.isfinite(kin.bias), kin.bias, 0.0)
+            force = tau + bias if self.include_bias else tau
+            force = jnp.where(jnp.isfinite(force), force, 0.0)
         return KinematicTreeCommand(velocity, force, sol.status, sol.levels_solved, sol.level_solved)

@@ -1,4 +1,5 @@
-"""Models shipped with qpjax (MJCF, primitive geoms only, no downloads)."""
+"""Models shipped with qpjax (MJCF, no downloads; primitive geoms except one small
+inline mesh on ``servo_arm``)."""
 
 from pathlib import Path
 
@@ -16,7 +17,9 @@ def path(name: str) -> Path:
 
 
 def load(name: str) -> mujoco.MjModel:
-    """Load a shipped model: ``"panda"`` (7-DoF arm) or ``"arm3"`` (3-joint arm), ..."""
+    """Load a shipped model: ``"panda"`` (7-DoF arm), ``"arm3"`` (3-joint arm),
+    ``"servo_arm"`` (4 joints as public models come: a continuous joint,
+    position servos, implicit integrator, a mesh), ``"rov8"``, ``"azimuth_auv"``."""
     return mujoco.MjModel.from_xml_path(str(path(name)))
 
 
@@ -26,3 +29,7 @@ def panda() -> mujoco.MjModel:
 
 def arm3() -> mujoco.MjModel:
     return load("arm3")
+
+
+def servo_arm() -> mujoco.MjModel:
+    return load("servo_arm")

@@ -1,0 +1,380 @@
+"""Fuzz: random hierarchies and controller states, bad numbers included, against
+the float64 reference.
+
+Every input of a hierarchy class is drawn by a seeded generator (one fixed
+structure a batch, so each structure compiles once):
+
+* ``plain``: random tasks over 1–4 levels, a box and general rows;
+* ``saturated``: a tight box that the top level runs into;
+* ``local_infeasible``: a level-local row that contradicts the box (that level
+  and the ones below it cannot be solved);
+* ``cost_scale``: one level's task scaled by 1e3–1e4 (costs ~1e8 beside O(1) rows);
+* ``row_scale``: constraint rows scaled by 1e-3 … 1e3, box bounds up to 1e3;
+* ``huge_bounds``: bounds of 1e6–1e12 or ``+inf`` on some rows;
+* ``bad_values``: NaN / ±inf in a random entry of ``A``, ``b``, a weight, ``G``
+  or ``h``.
+
+Checks, per input, in float32 and float64: every output field of
+:class:`qpjax.HierarchySolution` is finite (``residual`` may be ``inf`` where
+it is not computable: it is a diagnostic, not a command); every level reported
+solved agrees with the float64 reference (``qpjax/testing/reference.py``): the
+reference can solve it, its costs are not worse lexicographically than the
+reference's by more than ``COST_TOL`` (relative, ``1 + |cost|``) plus what
+rounding the task residual ``A x − b`` to ``ROUNDING × (|b| + |A||x|)`` per row
+allows, and no row
+is violated by more than ``VIOLATION_TOL`` (relative,
+``1 + |h_i| + |G_i||x|``).
+
+Controllers: random states of the Panda 2-level velocity and torque
+controllers and of the 8-thruster ROV, with NaN, ±inf and huge entries in
+``qpos``, ``qvel`` and targets: every command field finite, and a
+non-finite state never ``SOLUTION_FOUND``. The AUV and arm envs under NaN
+actions: finite observations, rewards and metrics.
+
+    python -m benchmarks.fuzz --problems 100000     # from the repository root
+    python -m benchmarks.fuzz --problems 2000 --quick
+
+Results: ``benchmarks/results/fuzz_<device>.{json,md}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import time
+from collections import Counter
+
+import qpjax  # noqa: F401  (XLA flags before jax starts)
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from benchmarks.common import environment, markdown_table, save  # noqa: E402
+from qpjax.terms import Equality, Inequality, LeastSquares  # noqa: E402
+from qpjax.testing.reference import reference_hierarchy  # noqa: E402
+
+CLASSES = ("plain", "saturated", "local_infeasible", "cost_scale", "row_scale", "huge_bounds", "bad_values")
+COST_TOL = {np.float32: 1e-3, np.float64: 1e-5}  # the status tolerance in float64
+VIOLATION_TOL = {np.float32: 2e-3, np.float64: 1e-5}
+# relative rounding of a task residual A x − b in the working dtype (~100 eps): with
+# costs of 1e8 beside O(1) ones, float32 cannot give a cost better than this
+ROUNDING = {np.float32: 1e-5, np.float64: 1e-13}
+# (n, rows per level, general inequality rows, level-local rows on level 1, equalities)
+STRUCTURES = [
+    (4, (2, 4), 2, 1, 0),
+    (6, (3, 6), 4, 1, 1),
+    (7, (6, 7), 6, 2, 0),
+    (5, (2, 2, 5), 3, 1, 1),
+    (7, (3, 3, 2, 7), 4, 1, 0),
+    (3, (3,), 2, 0, 0),
+]
+
+
+def draw(structure, cls, rng):
+    """One problem of ``structure`` in class ``cls``: numpy float64 arrays."""
+    n, rows, p_gen, p_local, m_eq = structure
+    levels = []
+    for k, r in enumerate(rows):
+        A = rng.normal(size=(r, n))
+        if rng.random() < 0.3 and r > 1:
+            A[-1] = A[0] * rng.normal()  # rank-deficient
+        b = rng.normal(size=r) * 2.0
+        w = rng.uniform(0.1, 3.0, size=r)
+        levels.append([A, b, w])
+    u = rng.uniform(0.3, 2.0, size=n)
+    if cls == "saturated":
+        u *= 0.05
+        levels[0][1] *= 10.0
+    G_box = np.vstack([np.eye(n), -np.eye(n)])
+    h_box = np.concatenate([u, u])
+    G_gen = rng.normal(size=(p_gen, n))
+    h_gen = np.abs(rng.normal(size=p_gen)) + 0.2
+    G_loc = rng.normal(size=(p_local, n))
+    h_loc = np.abs(rng.normal(size=p_local)) + 0.2
+    if cls == "local_infeasible" and p_local:
+        j = rng.integers(n)
+        G_loc[0] = 0.0
+        G_loc[0, j] = -1.0
+        h_loc[0] = -(u[j] + rng.uniform(0.1, 1.0))  # x_j >= u_j + margin: outside the box
+    if cls == "cost_scale":
+        k = rng.integers(len(levels))
+        s = 10.0 ** rng.uniform(3, 4)
+        levels[k][0] = levels[k][0] * s
+        levels[k][1] = levels[k][1] * s
+    if cls == "row_scale":
+        G_gen = G_gen * 10.0 ** rng.uniform(-3, 3, size=(p_gen, 1))
+        h_gen = h_gen * 10.0 ** rng.uniform(-1, 3, size=p_gen)
+        h_box = h_box * 10.0 ** rng.uniform(0, 3)
+    if cls == "huge_bounds":
+        mask = rng.random(2 * n) < 0.4
+        h_box = np.where(mask, np.where(rng.random(2 * n) < 0.5, np.inf, 10.0 ** rng.uniform(6, 12, size=2 * n)),
+                         h_box)
+    C = rng.normal(size=(m_eq, n))
+    d = C @ (rng.uniform(-0.3, 0.3, size=n) * np.minimum(u, 1.0))
+    arrays = {"levels": levels, "G_box": G_box, "h_box": h_box, "G_gen": G_gen, "h_gen": h_gen,
+              "G_loc": G_loc, "h_loc": h_loc, "C": C, "d": d}
+    if cls == "bad_values":
+        bad = rng.choice([np.nan, np.inf, -np.inf])
+        where = rng.choice(["A", "b", "w", "G", "h"])
+        if where in ("A", "b", "w"):
+            lv = levels[rng.integers(len(levels))]
+            a = lv[{"A": 0, "b": 1, "w": 2}[where]]
+            a.flat[rng.integers(a.size)] = bad if where != "w" else (np.nan if bad != np.inf else np.inf)
+        elif where == "G":
+            G_gen.flat[rng.integers(G_gen.size)] = bad
+        else:
+            h_gen[rng.integers(len(h_gen))] = bad
+    return arrays
+
+
+def terms(arrays, dtype):
+    """(levels, inequalities, equalities) of qpjax terms in ``dtype``."""
+    c = lambda a: np.asarray(a, dtype)
+    levels = [[LeastSquares(c(A), c(b), c(w))] for A, b, w in arrays["levels"]]
+    if len(arrays["h_loc"]) and len(levels) > 1:
+        levels[1].append(Inequality(c(arrays["G_loc"]), c(arrays["h_loc"])))
+    ineq = [Inequality(c(arrays["G_box"]), c(arrays["h_box"])), Inequality(c(arrays["G_gen"]), c(arrays["h_gen"]))]
+    eq = [Equality(c(arrays["C"]), c(arrays["d"]))] if len(arrays["d"]) else []
+    return levels, ineq, eq
+
+
+def _violation(t, x):
+    G, h = np.asarray(t.G, np.float64), np.asarray(t.h, np.float64)
+    finite = np.isfinite(h)
+    scale = 1 + np.abs(h[finite]) + np.abs(G[finite]) @ np.abs(x)
+    return np.max((G[finite] @ x - h[finite]) / scale, initial=0.0)
+
+
+def check(args):
+    """Compare one problem's claims with the reference: ``(failures, note)``.
+
+    The levels claimed solved must be feasible (every global row and the level's
+    own rows, at that level's ``x``), and their costs not worse than the
+    reference's, lexicographically. Where the reference solves fewer levels than
+    claimed and the claim passes both checks, the note is ``"stricter
+    reference"``: the reference freezes a level's active rows exactly, while a
+    level within its cost tolerance may leave them."""
+    arrays, dtype, x, levels_solved, level_x = args
+    fails = []
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(level_x))):
+        fails.append("non-finite x")
+    k = int(levels_solved)
+    if k == 0:
+        return fails, None
+    levels, ineq, eq = terms(arrays, dtype)  # the values qpjax saw
+    try:
+        xs, ok = reference_hierarchy(levels[:k], ineq, eq)
+    except Exception as e:  # noqa: BLE001  (a reference failure is reported, not raised)
+        return fails + [f"reference error {type(e).__name__}"], None
+    r = sum(ok)
+    if r == 0:
+        return fails + ["reference cannot solve level 0"], None
+    x64 = np.asarray(x, np.float64)
+    for lv in levels[:r]:
+        a = b = allowance = 0.0
+        for t in lv:
+            if not isinstance(t, LeastSquares):
+                continue
+            A, y, w = (np.asarray(v, np.float64) for v in t)
+            w = np.broadcast_to(w, y.shape)
+            r_q, r_ref = A @ x64 - y, A @ xs[r - 1] - y
+            a, b = a + np.sum(w * r_q ** 2), b + np.sum(w * r_ref ** 2)
+            e = ROUNDING[dtype] * (np.abs(y) + np.abs(A) @ np.abs(x64))  # r's rounding in the working dtype
+            allowance += np.sum(w * (2 * np.abs(r_ref) * e + e ** 2))
+        if a - b > COST_TOL[dtype] * (1 + abs(b)) + allowance:
+            fails.append(f"cost {a:.6g} vs reference {b:.6g} (allowance {allowance:.3g})")
+            break
+        if b - a > COST_TOL[dtype] * (1 + abs(b)) + allowance:
+            break  # better than the reference on this level, within tolerance above: lower levels may differ
+    for j in range(k):
+        xj = np.asarray(level_x[j], np.float64)
+        for t in list(ineq) + [t for t in levels[j] if isinstance(t, Inequality)]:
+            v = _violation(t, xj)
+            if v > VIOLATION_TOL[dtype]:
+                fails.append(f"level {j} violation {v:.3g}")
+    for t in eq:
+        v = np.max(np.abs(np.asarray(t.C, np.float64) @ x64 - np.asarray(t.d, np.float64))
+                   / (1 + np.abs(np.asarray(t.d, np.float64))), initial=0.0)
+        if v > VIOLATION_TOL[dtype]:
+            fails.append(f"equality residual {v:.3g}")
+    return fails, ("stricter reference" if r < k and not fails else None)
+
+
+def hierarchy_fuzz(problems, dtype, seed, pool, batch=512):
+    rows, failures, counts = [], [], Counter()
+    per = max(1, problems // len(STRUCTURES))
+    for s_idx, structure in enumerate(STRUCTURES):
+        rng = np.random.default_rng(seed + 1000 * s_idx)
+        solve = jax.jit(jax.vmap(lambda lv, gi, ge: qpjax.solve_hierarchy(lv, gi, ge)))
+        done = 0
+        while done < per:
+            B = min(batch, per - done)
+            cls = rng.choice(CLASSES, size=B)
+            problems_np = [draw(structure, c, rng) for c in cls]
+            built = [terms(a, dtype) for a in problems_np]
+            stacked = jax.tree.map(lambda *a: np.stack(a), *built)
+            sol = jax.block_until_ready(solve(*stacked))
+            x, ls, lx, st = (np.asarray(a) for a in (sol.x, sol.levels_solved, sol.level_x, sol.status))
+            finite_fields = np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(lx), axis=(1, 2))
+            counts["non_finite_output"] += int(np.sum(~finite_fields))
+            results = pool.map(check, [(problems_np[i], dtype, x[i], ls[i], lx[i]) for i in range(B)], chunksize=16)
+            for i, (f, note) in enumerate(results):
+                counts[f"{cls[i]}:{['solved', 'partial', 'none'][int(st[i])]}"] += 1
+                if note:
+                    counts[note] += 1
+                if f:
+                    counts["false_claims"] += 1
+                    failures.append({"structure": s_idx, "class": str(cls[i]), "status": int(st[i]),
+                                     "levels_solved": int(ls[i]), "why": f, "seed": seed + 1000 * s_idx,
+                                     "index": done + i})
+            done += B
+        print(f"  {np.dtype(dtype).name} structure {s_idx}: {done} problems, {counts['false_claims']} false claims "
+              f"so far", flush=True)
+    rows.append({"dtype": np.dtype(dtype).name, "problems": per * len(STRUCTURES),
+                 "non_finite": counts["non_finite_output"], "false_claims": counts["false_claims"],
+                 "stricter_reference": counts["stricter reference"]})
+    return rows, failures, counts
+
+
+def controller_fuzz(states, seed):
+    """Panda velocity and torque controllers, the ROV: random and broken states."""
+    from qpjax import constraints, models, tasks
+    rng = np.random.default_rng(seed)
+    out = []
+    panda = models.panda()
+    for torque in (False, True):
+        ctrl = qpjax.KinematicTreeController(panda, dt=0.01, force_output=torque)
+        ctrl.add_task("reach", tasks.BodyPoseTask("tcp"), priority=0)
+        ctrl.add_task("posture", tasks.JointPositionTask(), priority=1, weight=0.1)
+        ctrl.add_constraint("position", constraints.JointPositionConstraint())
+        ctrl.add_constraint("velocity", constraints.JointVelocityConstraint())
+        if torque:
+            ctrl.add_task("effort", tasks.JointForceTask(), priority=1, weight=1e-4)
+        c = ctrl.build()
+        out.append((f"panda {'torque' if torque else 'velocity'}", c, ("q", "v", "t") if torque else ("q", "t"),
+                    ("reach", "position")))
+    rov = models.load("rov8")
+    ctrl = qpjax.AUVController(rov, vehicle="hull", dt=0.02)
+    ctrl.add_task("pose", tasks.BodyPoseTask("hull"), priority=0)
+    ctrl.add_task("least", tasks.LeastThrustTask(), priority=1, weight=1e-3)
+    ctrl.add_constraint("thrust", constraints.ThrustLimitConstraint())
+    out.append(("rov8", ctrl.build(), ("q", "v", "t"), ("pose", "position")))
+    rows = []
+    for name, c, reads, (task, field) in out:
+        solve = jax.jit(jax.vmap(c.solve))
+        per, bad_fields, false_ok, done = states // len(out), 0, 0, 0
+        while done < per:
+            B = min(1024, per - done)
+            mjm = c.model
+            q = np.tile(mjm.qpos0, (B, 1)) + rng.normal(size=(B, mjm.nq)) * 0.5
+            v = rng.normal(size=(B, mjm.nv))
+            p = jax.tree.map(lambda a: np.broadcast_to(np.asarray(a), (B,) + a.shape).copy(), c.init_params(jnp.float32))
+            target = getattr(p[task], field)
+            target += rng.normal(size=target.shape) * 0.3
+            broken = rng.random(B) < 0.5
+            for i in np.where(broken)[0]:
+                arr = rng.choice(["q", "v", "t"])
+                val = rng.choice([np.nan, np.inf, -np.inf, 1e12, -1e12])
+                a = {"q": q, "v": v, "t": target}[arr]
+                a[i, rng.integers(a.shape[1])] = val
+            p[task] = p[task]._replace(**{field: target})
+            data = jax.vmap(c.make_data)(jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32))
+            cmd = solve(jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), p), data)
+            fields = [a for a in cmd if a is not None]
+            finite = np.ones(B, bool)
+            for a in fields:
+                a = np.asarray(a)
+                finite &= np.all(np.isfinite(a.reshape(B, -1)), axis=1)
+            bad_fields += int(np.sum(~finite))
+            given = {"q": q, "v": v, "t": target.reshape(B, -1)}
+            nonfinite_in = np.zeros(B, bool)
+            for key in reads:  # the inputs this controller reads (a velocity controller reads no qvel)
+                nonfinite_in |= ~np.all(np.isfinite(given[key]), axis=1)
+            false_ok += int(np.sum(nonfinite_in & (np.asarray(cmd.status) == qpjax.Status.SOLUTION_FOUND)))
+            done += B
+        rows.append({"controller": name, "states": per, "non_finite_command": bad_fields,
+                     "solved_with_non_finite_state": false_ok})
+        print(" ", rows[-1], flush=True)
+    return rows
+
+
+def env_fuzz(steps, seed):
+    from envs import ArmReach, AUVStationKeeping
+    rows = []
+    for env in (AUVStationKeeping(), ArmReach()):
+        B = 64
+        keys = jax.random.split(jax.random.PRNGKey(seed), B)
+        state = jax.jit(jax.vmap(env.reset))(keys)
+        step = jax.jit(jax.vmap(env.step))
+        rng = np.random.default_rng(seed)
+        bad = 0
+        for _ in range(steps // B):
+            a = rng.normal(size=(B, env.action_size)).astype(np.float32)
+            a[rng.random(a.shape) < 0.2] = np.nan
+            state = step(state, jnp.asarray(a))
+            leaves = [state.obs, state.reward] + list(state.metrics.values())
+            ok = np.ones(B, bool)
+            for leaf in leaves:
+                ok &= np.all(np.isfinite(np.asarray(leaf).reshape(B, -1)), axis=1)
+            bad += int(np.sum(~ok))
+        rows.append({"env": type(env).__name__, "steps": (steps // B) * B, "non_finite": bad})
+        print(" ", rows[-1], flush=True)
+    return rows
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--problems", type=int, default=100_000, help="hierarchies per dtype")
+    ap.add_argument("--states", type=int, default=33_000, help="controller states")
+    ap.add_argument("--env-steps", type=int, default=6_400)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help="print, write no results file")
+    args = ap.parse_args()
+    t0 = time.time()
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(2) as pool:
+        hier_rows, failures, counts = [], [], Counter()
+        for dtype in (np.float32, np.float64):
+            r, f, c = hierarchy_fuzz(args.problems, dtype, args.seed, pool)
+            hier_rows += r
+            failures += [dict(x, dtype=np.dtype(dtype).name) for x in f]
+            counts.update({f"{np.dtype(dtype).name}:{k}": v for k, v in c.items()})
+    ctrl_rows = controller_fuzz(args.states, args.seed)
+    env_rows = env_fuzz(args.env_steps, args.seed)
+    payload = {"environment": environment(), "hierarchies": hier_rows, "controllers": ctrl_rows, "envs": env_rows,
+               "counts": dict(counts), "failures": failures[:200], "cost_tol": {"float32": COST_TOL[np.float32],
+               "float64": COST_TOL[np.float64]}, "violation_tol": {"float32": VIOLATION_TOL[np.float32],
+               "float64": VIOLATION_TOL[np.float64]}, "seconds": time.time() - t0}
+    lines = ["# Fuzz", "", f"{payload['environment']['device']}, {payload['environment']['date']}, "
+             f"{time.time() - t0:.0f} s. `benchmarks/fuzz.py`; tolerances: cost (lexicographic, relative) "
+             f"{COST_TOL[np.float32]:g} f32 / {COST_TOL[np.float64]:g} f64, row violation "
+             f"{VIOLATION_TOL[np.float32]:g} / {VIOLATION_TOL[np.float64]:g}.", "", "## Hierarchies", ""]
+    lines += markdown_table(hier_rows, [("dtype", "dtype", "s"), ("problems", "problems", "d"),
+                                        ("non-finite outputs", "non_finite", "d"),
+                                        ("false claims", "false_claims", "d"),
+                                        ("reference stricter, claim checked", "stricter_reference", "d")])
+    lines += ["", "Status by class (`dtype:class:status`: count)", ""]
+    lines += [f"- {k}: {v}" for k, v in sorted(counts.items())]
+    lines += ["", "## Controllers (half the states broken: NaN, ±inf or 1e12 in qpos, qvel or a target)", ""]
+    lines += markdown_table(ctrl_rows, [("controller", "controller", "s"), ("states", "states", "d"),
+                                        ("non-finite command", "non_finite_command", "d"),
+                                        ("SOLUTION_FOUND on a non-finite state", "solved_with_non_finite_state", "d")])
+    lines += ["", "## Envs (20 % of action entries NaN)", ""]
+    lines += markdown_table(env_rows, [("env", "env", "s"), ("steps", "steps", "d"),
+                                       ("non-finite obs/reward/metrics", "non_finite", "d")])
+    if failures:
+        lines += ["", "## First false claims", ""] + [f"- {f}" for f in failures[:20]]
+    table = "\n".join(lines) + "\n"
+    if args.quick:
+        print(table)
+        for f in failures[:60]:
+            print(f)
+    else:
+        save("fuzz", payload, table)
+
+
+if __name__ == "__main__":
+    main()
