@@ -20,7 +20,8 @@ same work, nothing waits for the slowest lane):
 2. predictor: the Newton step of the KKT conditions with ``s∘z → 0``;
 3. centring ``σ = ((s + α ds)ᵀ(z + α dz) / sᵀz)³`` at the predictor's step ``α``;
 4. corrector: the same factor, right-hand side ``s∘z + ds∘dz − σμ``;
-5. step ``0.95 ×`` the largest that keeps ``s, z > 0`` (at most 1).
+5. step ``η ×`` the largest that keeps ``s, z > 0`` (at most 1): ``η = 0.95``
+   while the mean complementarity is above 1e-2, 0.99 below.
 
 The iterate returned is the one of least :func:`residual` seen: in float32 a
 nearly flat cost direction with an active bound can make the last iterates
@@ -165,8 +166,9 @@ def _keep_positive(v):
 
 
 SIGMA_POWER = 3  # Mehrotra's centring exponent
-# Fraction of the largest positive step taken. At 0.99 the iterates of a level with
-# one free direction between two opposite bounds bounced from bound to bound for
+# Fraction of the largest positive step taken while the mean complementarity is
+# above 1e-2 (0.99 below). At 0.99 throughout, the iterates of a level with one
+# free direction between two opposite bounds bounced from bound to bound for
 # ~18 of 20 iterations (servo arm, posture level); at 0.95 the same level
 # converges in 20, and every level of 1024 2-level Panda controllers is solved.
 STEP_FRACTION = 0.95
@@ -213,7 +215,8 @@ def _step(Q, q, G, h, state: IPMState) -> IPMState:
     sigma = jnp.clip(sigma, 0.0, 1.0)
     # corrector (same factor)
     dx, ds, dz = reduced_solve(G, s, z, w, L, r_x, s * z + ds_a * dz_a - sigma * mu, r_z)
-    alpha = STEP_FRACTION * jnp.minimum(_max_step(s, ds), _max_step(z, dz))
+    eta = jnp.where(mu < 1e-2, 0.99, STEP_FRACTION)  # the last steps as long as they can be
+    alpha = eta * jnp.minimum(_max_step(s, ds), _max_step(z, dz))
     return IPMState(x + alpha * dx, _keep_positive(s + alpha * ds), _keep_positive(z + alpha * dz))
 
 

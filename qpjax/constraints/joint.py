@@ -1,4 +1,4 @@
-"""Joint constraints (DESIGN §3), on all controlled joints or a subset.
+"""Joint constraints (docs/design.md §3), on all controlled joints or a subset.
 
 Defaults come from the model; every limit is a traced param, and ``±inf``
 means no limit (the row is dropped by :func:`qpjax.solve_hierarchy`):
@@ -170,7 +170,7 @@ class JointAccelerationConstraint(_JointConstraint):
 
 class JointForceConstraint(_JointConstraint):
     """``τ_min ≤ τ + b ≤ τ_max``: room is left for the bias forces ``b`` that the
-    controller or the robot adds (DESIGN §3). Added automatically on every
+    controller or the robot adds (docs/design.md §3). Added automatically on every
     controlled joint when ``joint_force`` exists (as ``"joint_force_limits"``),
     unless one is given."""
 

@@ -1,4 +1,4 @@
-"""The AUV controller (DESIGN §4): thruster allocation for any number of fixed
+"""The AUV controller (docs/design.md §4): thruster allocation for any number of fixed
 or moving thrusters, as a strict hierarchy.
 
 Variable ``joint_force`` ``f``: one command per thruster (the actuator's

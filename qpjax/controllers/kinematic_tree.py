@@ -1,4 +1,4 @@
-"""The kinematic-tree controller (DESIGN §3): serial arms and other trees.
+"""The kinematic-tree controller (docs/design.md §3): serial arms and other trees.
 
 Variables ``joint_velocity`` ``v`` (the velocity command for the next period)
 and ``joint_force`` ``τ`` (bias excluded), each over the controlled joints and

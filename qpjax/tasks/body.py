@@ -1,6 +1,6 @@
 """Body tasks: twists, poses, accelerations and wrenches of a body or site.
 
-Conventions (DESIGN §2): a twist is ``[v; ω]``; the Jacobian ``J (6, nc)`` maps
+Conventions (docs/design.md §2): a twist is ``[v; ω]``; the Jacobian ``J (6, nc)`` maps
 controlled joint velocities to the twist of the frame's origin relative to
 ``root`` (default world), expressed in the orientation of ``reference``
 (default world). Position and orientation targets are expressed in the

@@ -82,7 +82,7 @@ class JointAccelerationTask(_JointTask):
 
 
 class JointForceTask(_JointTask):
-    """``‖S (E τ − τ*)‖²`` on ``joint_force`` (bias excluded, DESIGN §3)."""
+    """``‖S (E τ − τ*)‖²`` on ``joint_force`` (bias excluded, docs/design.md §3)."""
 
     variables = (JOINT_FORCE,)
 

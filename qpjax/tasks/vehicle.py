@@ -1,4 +1,4 @@
-"""Vehicle tasks of the AUV controller: wrenches made by thrusters (DESIGN §4).
+"""Vehicle tasks of the AUV controller: wrenches made by thrusters (docs/design.md §4).
 
 The variable is ``joint_force`` ``f``, one command per thruster. ``B (6, nt)`` is
 the actuation matrix in the vehicle body frame (:class:`qpjax.kinematics.

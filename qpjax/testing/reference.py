@@ -1,5 +1,5 @@
 """Float64 CPU reference for hierarchies: level by level, with the freezing
-written as explicit equalities ``A_j x = A_j x*`` (DESIGN §1), each level QP
+written as explicit equalities ``A_j x = A_j x*`` (docs/design.md §1), each level QP
 solved by Clarabel and DAQP in float64 (:func:`solve_qp64`)."""
 
 import clarabel
