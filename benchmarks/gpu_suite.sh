@@ -4,6 +4,7 @@
 # the scripts save after every measurement, so a run stopped at its limit keeps
 # what it measured):
 #
+#   benchmarks/gpu_suite.sh profile    # kernel profile of the 1- and 2-level Panda controllers at 16384
 #   benchmarks/gpu_suite.sh bench      # hierarchy, peers (qpjax, MJX step, qpax), controller and AUV throughput
 #   benchmarks/gpu_suite.sh minkwarp   # mink-warp beside qpjax (needs warp-lang, mujoco-warp, mink-warp importable)
 #   benchmarks/gpu_suite.sh ppo        # PPO, layer vs raw actions, arm and AUV (full config, time-limited)
@@ -34,6 +35,9 @@ case "$1" in
     [ -n "${WITH_THROUGHPUT:-}" ] && run 50 python3 benchmarks/controller_throughput.py --batches $batches
     [ -n "${WITH_THROUGHPUT:-}" ] && run 40 python3 benchmarks/auv_throughput.py --batches $batches
     ;;
+  profile)
+    run "${PROFILE_LIMIT:-150}" python3 -m benchmarks.profile_device --batch 16384 --levels 1L 2L
+    ;;
   minkwarp)
     run "${MINKWARP_LIMIT:-150}" python3 benchmarks/mink_warp_peer.py
     ;;
@@ -44,7 +48,7 @@ case "$1" in
         ${PPO_TIMESTEPS:+--timesteps $PPO_TIMESTEPS} --out "benchmarks/results/gpu_ppo_${env}_${action}"
     done
     ;;
-  *) echo "usage: $0 bench|minkwarp|ppo" >&2; exit 2 ;;
+  *) echo "usage: $0 profile|bench|minkwarp|ppo" >&2; exit 2 ;;
 esac
 tar czf "$out/results_$1.tgz" benchmarks/results/*gpu* 2>/dev/null
 ls -la "$out"

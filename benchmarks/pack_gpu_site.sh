@@ -27,7 +27,7 @@ python3 -m pip download -q "${plat[@]}" -d "$wheels" \
   google_* googleapis_* grpc* gcsfs-* aiohttp-* aiosignal-* aiohappyeyeballs-* frozenlist-* multidict-* \
   yarl-* propcache-* cryptography-* cffi-* pycparser-* requests* oauthlib-* pyasn1* proto_plus-* \
   opentelemetry_* urllib3-* certifi-* charset_normalizer-* idna-* websockets-* tzdata-*)
-python3 -m pip install -q --no-index --no-deps --no-compile --target "$site" "${plat[@]}" "$wheels"/*.whl
+python3 -m pip install -q --no-index --no-deps --no-compile --ignore-requires-python --target "$site" "${plat[@]}" "$wheels"/*.whl
 rm -rf "$site"/mujoco/experimental "$site"/mujoco/_render_filament* "$site"/bin  # viewers, not used there
 mkdir -p .gsite
 tar cf - -C "$(dirname "$site")" gsite | xz -T2 -6 > .gsite/gsite.tar.xz
