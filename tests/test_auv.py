@@ -114,6 +114,7 @@ def test_feasible_wrench_and_least_thrust(rov):
         np.testing.assert_allclose(f, ref, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_saturation_priorities_underwater(rov):
     """Level 0 holds depth, roll and pitch; level 1 asks for a surge and yaw that
     saturate the thrusters: level 0 is kept exactly, level 1 gets what remains."""

@@ -16,6 +16,8 @@ from mujoco import mjx
 
 import qpjax
 
+pytestmark = pytest.mark.slow  # compile-heavy: the full suite only (`pytest -m "not slow"` skips it)
+
 _gym = {}
 
 

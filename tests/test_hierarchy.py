@@ -41,6 +41,7 @@ def _f64(tree):
 
 
 @pytest.mark.parametrize("dtype,method", list(TOL))
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None, derandomize=True)  # the same examples on every CI run
 @given(structure=st.integers(0, len(STRUCTURES) - 1), seed=st.integers(0, 10**6))
 def test_random_hierarchy_matches_reference(dtype, method, structure, seed):
@@ -218,6 +219,7 @@ def test_negative_traced_weight_is_not_solved():
 
 # --- batching, compilation, gradients ------------------------------------------------
 
+@pytest.mark.slow
 def test_vmap_equals_loop_and_no_recompile():
     traces = []
 

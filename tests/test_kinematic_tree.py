@@ -165,6 +165,7 @@ def closed_loop(panda):
     return c, run
 
 
+@pytest.mark.slow
 def test_closed_loop_pose_converges(panda, closed_loop):
     c, run = closed_loop
     p = c.init_params()
@@ -188,6 +189,7 @@ def test_closed_loop_pose_converges(panda, closed_loop):
     assert np.all(np.abs(force) <= np.array([87] * 4 + [12] * 3) + 1e-6)
 
 
+@pytest.mark.slow
 def test_closed_loop_limits_hold(panda, closed_loop):
     """An unreachable pose and a posture beyond the joint limits: every limit holds."""
     c, run = closed_loop
@@ -250,6 +252,7 @@ def test_force_limits_include_bias(arm3):
     np.testing.assert_allclose(force - b, M @ (v - qd) / dt, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_batched_equals_loop_and_gradient_matches_fd(arm3):
     c, solve = build(arm3, [("reach", T.BodyPositionTask("tip"), 0, 1.0), ("posture", T.JointPositionTask(), 1, 0.1)],
                      [("velocity", C.JointVelocityConstraint())])

@@ -1,6 +1,7 @@
 """The learning pipelines: a tiny brax PPO run through the QP action layer, and
 the differentiable-tuning gradient against central finite differences."""
 
+import pytest
 import sys
 from pathlib import Path
 
@@ -14,6 +15,8 @@ sys.path.insert(0, str(ROOT / "examples"))
 import tune_gains  # noqa: E402
 
 from benchmarks import train_ppo  # noqa: E402
+
+pytestmark = pytest.mark.slow  # compile-heavy: the full suite only (`pytest -m "not slow"` skips it)
 
 
 def test_tiny_ppo_through_the_action_layer_runs():

@@ -154,6 +154,7 @@ def test_continuous_joint_no_false_solution(servo, servo_controller):
         _check_against_reference(H_big, sol_big, 1e-3, i)
 
 
+@pytest.mark.slow
 def test_servo_arm_closed_loop_reaches_targets(servo, servo_controller):
     """The default-limit controller drives the servo arm's tip to reachable targets
     (the continuous joint winding past ±π where that is shorter), integrating the
@@ -208,6 +209,7 @@ def _panda_inputs(panda, c, B, dtype, seed=1, spread=None):
     return p, jax.vmap(c.make_data)(jnp.asarray(q, dtype))
 
 
+@pytest.mark.slow
 def test_saturated_levels_keep_the_levels_below_solvable(panda3):
     """Targets out of reach with gain 10: level 0 sits on velocity limits (4–7 of
     7 joints). The strongly active rows are frozen for the levels below, so they
@@ -235,6 +237,7 @@ def test_saturated_levels_keep_the_levels_below_solvable(panda3):
 
 # --- float32 gradients at active bounds ------------------------------------------------------------
 
+@pytest.mark.slow
 def test_float32_gradients_at_active_bounds_match_float64(panda3):
     """jax.grad of joint_velocity² w.r.t. the pose task's position gain, per
     robot, on configurations over the whole joint range (several joints on

@@ -2,10 +2,13 @@
 device count is fixed when jax starts): sharded results equal unsharded ones and
 the batch stays split through a jitted solve and a jitted env step."""
 
+import pytest
 import os
 import subprocess
 import sys
 from pathlib import Path
+
+pytestmark = pytest.mark.slow  # compile-heavy: the full suite only (`pytest -m "not slow"` skips it)
 
 SCRIPT = Path(__file__).resolve().parent / "scripts" / "sharded_check.py"
 
