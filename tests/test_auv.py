@@ -167,6 +167,7 @@ def _rollout(c, params, data, steps, substeps):
     return jax.jit(lambda d: jax.lax.scan(control, d, None, length=steps)[1])(data)
 
 
+@pytest.mark.slow
 def test_station_keeping_in_a_current():
     m = qpjax.models.load("rov8")
     m.opt.wind[:] = [0.3, -0.2, 0.0]  # 0.36 m/s current
@@ -190,6 +191,7 @@ def test_station_keeping_in_a_current():
     assert np.max(np.abs(np.diff(f, axis=0))) <= 0.02 * 400.0 + 1e-4  # rate limit
 
 
+@pytest.mark.slow
 def test_moving_thrusters_reach_surge_and_yaw_rate():
     m = qpjax.models.load("azimuth_auv")
     thrusters = ["pod_left", "pod_right", "tunnel", "vertical_bow", "vertical_stern"]

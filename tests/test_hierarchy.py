@@ -69,6 +69,7 @@ def test_random_hierarchy_matches_reference(dtype, method, structure, seed):
             assert np.max(np.abs(t.A @ x - t.A @ level_x[k])) <= strict_tol * scale
 
 
+@pytest.mark.slow
 def test_float32_nullspace_never_nan():
     """The float32 robustness that the freezing-method comparison measures, in short."""
     f = solver("nullspace")
