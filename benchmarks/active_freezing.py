@@ -23,7 +23,7 @@ import numpy as np
 import qpjax
 from benchmarks.common import environment, markdown_table, save, time_jax
 from benchmarks.peers import batched_inputs, panda_controller
-from qpjax.hierarchy import level_costs
+from qpjax.solver.hierarchy import level_costs
 from qpjax.testing.reference import lexicographic, reference_hierarchy
 
 B = 1024

@@ -34,7 +34,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import qpjax  # noqa: E402
-from qpjax.qp import solve_qp  # noqa: E402
+from qpjax.solver.qp import solve_qp  # noqa: E402
 from qpjax.testing.random_hierarchy import STRUCTURES, random_hierarchy  # noqa: E402
 from qpjax.testing.reference import reference_hierarchy  # noqa: E402
 

@@ -19,7 +19,7 @@ qpjax (``jit(vmap(controller.solve))``, float32, 20 IPM iterations a level):
 Beside them, same run:
 
 * ``mjx.step``: one physics step of the Panda at the same batch (the ratio);
-* ``qpax 1 QP`` and ``qpjax.ipm 1 QP``: each solver alone on one QP of the
+* ``qpax 1 QP`` and ``qpjax.solver.ipm 1 QP``: each solver alone on one QP of the
   level's size (n = 7, 28 inequality rows, 20 iterations), batched;
 * CPU only, one environment at a time in a Python loop: ``mink`` (one weighted
   level, DAQP) and the ``seed loop`` — C MuJoCo for the Jacobian, numpy for the
@@ -192,9 +192,9 @@ def floor(controller, B):
 def qp_alone_rows(batches):
     """One n = 7, 28-row QP per problem, fixed iterations, as qpjax runs it: qpax
     alone (the floor of qpjax's overhead around qpax) and qpjax's own
-    :mod:`qpjax.ipm` alone (the same algorithm, unrolled)."""
+    :mod:`qpjax.solver.ipm` alone (the same algorithm, unrolled)."""
     import qpax
-    from qpjax import ipm
+    from qpjax.solver import ipm
     n, m = 7, 28
     rng = np.random.default_rng(0)
 
@@ -211,7 +211,7 @@ def qp_alone_rows(batches):
         "qpax 1 QP": lambda Q, q, G, h: qpax.solve_qp(
             Q, q, jnp.zeros((0, n), Q.dtype), jnp.zeros((0,), Q.dtype), G, h, solver_tol=0.0,
             max_iter=ITERATIONS)[0],
-        "qpjax.ipm 1 QP": lambda Q, q, G, h: ipm.solve(Q, q, G, h, ITERATIONS).x,
+        "qpjax.solver.ipm 1 QP": lambda Q, q, G, h: ipm.solve(Q, q, G, h, ITERATIONS).x,
     }
     rows = []
     for name, fn in solvers.items():

@@ -1,153 +1,138 @@
-"""PPO (brax's trainer) on the qpjax envs, with the QP action layer and with raw
-actions, same budget and seed: learning curves, steps and wall time to 90 %
-success, final success rate.
+"""PPO (brax's trainer) on the qpjax envs, through the QP action layer and with raw
+actions, same budget, same seeds: learning curves (success vs env steps and vs
+wall time, mean and spread over seeds), env steps and wall time to 90 % success.
 
-    python benchmarks/train_ppo.py --env arm --action both --config small   # CPU, minutes
-    python benchmarks/train_ppo.py --env auv --action both --config full    # GPU
+    python -m benchmarks.train_ppo --variants auv-raw auv-twist --seeds 0 1 2 --config small   # CPU
+    python -m benchmarks.train_ppo --variants arm-raw arm-twist --seeds 0 1 2 --config full    # GPU
 
-``--action task``: ``qpjax/ArmReachTwist-v0`` (TCP twist through the 2-level QP)
-or ``qpjax/AUVStationKeepingWrench-v0`` (surge/sway/heave/yaw wrench over a
-level that keeps the vehicle level); ``--action twist`` (AUV only): the body
-twist variant ``qpjax/AUVStationKeepingTwist-v0``; ``--action raw``: joint
-torques / thrusts. Success is measured by brax's
-evaluator with the policy's mean action (``deterministic_eval``):
-``eval/episode_success`` is the fraction of eval episodes that end within tolerance (the env's ``metrics["success"]`` is 1 only at a successful last
-step). Writes ``benchmarks/results/ppo_{env}_{config}_{cpu|gpu}.json`` and ``.png``.
+A variant is an env (a registered core) with its env and action-layer keyword
+arguments (:data:`VARIANTS`); ``--name`` names the result files
+(``ppo_<name>_<config>_<cpu|gpu>.json`` / ``.png`` in ``--out``), written after
+every evaluation so that a run stopped at a time limit keeps its curve.
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import sys
-import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import numpy as np
 
-import envs  # noqa: E402  (MUJOCO_GL and XLA flags before jax starts)
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
+from benchmarks.common import RESULTS, environment
+from envs import training
 
-from benchmarks.common import environment  # noqa: E402
-from envs.brax_training import wrap_for_brax_training  # noqa: E402
-
-ENVS = {("arm", "task"): "ArmReachTwist", ("arm", "raw"): "ArmReach",
-        ("auv", "task"): "AUVStationKeepingWrench", ("auv", "twist"): "AUVStationKeepingTwist",
-        ("auv", "raw"): "AUVStationKeeping"}
-
-# PPO settings: "tiny" for the test, "small" for a CPU (minutes), "full" for one GPU
-CONFIGS = {
-    "tiny": dict(num_timesteps=512, num_envs=8, batch_size=8, num_minibatches=2, unroll_length=8,
-                 num_updates_per_batch=1, num_evals=1, num_eval_envs=8),  # one eval, after training
-    "small": dict(num_timesteps=300_000, num_envs=64, batch_size=64, num_minibatches=4, unroll_length=10,
-                  num_updates_per_batch=4, num_evals=11, num_eval_envs=64),
-    "full": dict(num_timesteps=10_000_000, num_envs=2048, batch_size=512, num_minibatches=8, unroll_length=10,
-                 num_updates_per_batch=4, num_evals=21, num_eval_envs=512),
+# name -> (registered core, keyword arguments of envs.make_core)
+VARIANTS = {
+    "auv-raw": ("AUVStationKeeping", {}),
+    "auv-wrench": ("AUVStationKeepingWrench", {}),
+    "auv-twist": ("AUVStationKeepingTwist", {}),
+    # the twist tracked with a 0.1 s time constant (default 0.5 s)
+    "auv-twist-fast": ("AUVStationKeepingTwist", {"layer_kwargs": {"time_constant": 0.1}}),
+    # a larger twist per unit action (1.5 m/s, 1.5 rad/s; default 0.5)
+    "auv-twist-wide": ("AUVStationKeepingTwist", {"layer_kwargs": {"max_linear": 1.5, "max_angular": 1.5}}),
+    "arm-raw": ("ArmReach", {}),
+    "arm-twist": ("ArmReachTwist", {}),
 }
 # episode lengths (s): long enough to reach the farthest target at the action layer's speed limits
 EPISODE_SECONDS = {"tiny": {"arm": 0.2, "auv": 0.2}, "small": {"arm": 2.0, "auv": 5.0},
                    "full": {"arm": 2.0, "auv": 5.0}}
 
 
-def train(env_key: str, action: str, config: str, seed: int = 0, progress=True, timesteps=None, on_eval=None):
-    """Train one PPO policy; returns its record (curve, time to 90 %, final success).
-
-    ``timesteps`` overrides the config's budget; ``on_eval(record)`` is called
-    after every evaluation with the record so far (to save partial curves)."""
-    from brax.training.agents.ppo import train as ppo
-    cfg = dict(CONFIGS[config])
-    if timesteps is not None:
-        cfg["num_timesteps"] = int(timesteps)
-    episode_seconds = EPISODE_SECONDS[config][env_key]
-    env = envs.make_core(ENVS[(env_key, action)], episode_seconds=episode_seconds)
-    base = env.env if isinstance(env, envs.TaskSpaceEnv) else env
-    curve = []
-    t0 = time.perf_counter()
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=cfg["num_timesteps"], desc=f"{ENVS[(env_key, action)]}", unit="step", leave=True)
-
-    def progress_fn(step, metrics):
-        curve.append({"step": int(step), "wall_s": time.perf_counter() - t0,
-                      "success": float(metrics["eval/episode_success"]),
-                      "reward": float(metrics["eval/episode_reward"]),
-                      "position_error": float(metrics["eval/episode_position_error"]) / base.episode_steps})
-        if bar is not None:
-            bar.update(int(step) - bar.n)
-            bar.set_postfix(success=f"{curve[-1]['success']:.2f}")
-        if on_eval is not None:
-            on_eval(record(finished=False))
-
-    def record(finished=True):
-        reached = [c for c in curve if c["success"] >= 0.9]
-        return {"env": ENVS[(env_key, action)], "action": action, "config": config, "seed": seed,
-                "ppo": cfg, "episode_seconds": episode_seconds, "curve": list(curve),
-                "steps_to_90": reached[0]["step"] if reached else None,
-                "wall_s_to_90": reached[0]["wall_s"] if reached else None,
-                "final_success": curve[-1]["success"] if curve else None,
-                "wall_s": time.perf_counter() - t0, "finished": finished}
-
-    _, _, metrics = ppo.train(
-        environment=env, episode_length=base.episode_steps, wrap_env_fn=wrap_for_brax_training,
-        learning_rate=3e-4, entropy_cost=1e-3, discounting=0.97, reward_scaling=0.1,
-        normalize_observations=True, action_repeat=1, deterministic_eval=True, seed=seed,
-        progress_fn=progress_fn, **cfg)
-    if bar is not None:
-        bar.close()
-    return record()
+def variant_kwargs(name: str, config: str) -> tuple[str, dict]:
+    env_name, kwargs = VARIANTS[name]
+    return env_name, dict(kwargs, episode_seconds=EPISODE_SECONDS[config][name.split("-")[0]])
 
 
-def plot(records, path, title):
+def summarize(runs: list[dict]) -> dict:
+    """Per variant: seeds, final success and steps / wall time to 90 % (mean, min, max over seeds;
+    a seed that never reached 90 % counts as its budget and is reported in ``not_reached``)."""
+    out = {}
+    for label in dict.fromkeys(r["label"] for r in runs):
+        rs = [r for r in runs if r["label"] == label and r["curve"]]
+        if not rs:
+            continue
+        budget = max(r["curve"][-1]["step"] for r in rs)
+        steps = [r["steps_to_90"] if r["steps_to_90"] is not None else budget for r in rs]
+        wall = [r["wall_s_to_90"] if r["wall_s_to_90"] is not None else r["wall_s"] for r in rs]
+        final = [r["final_success"] for r in rs]
+        out[label] = {"seeds": [r["seed"] for r in rs], "finished": all(r["finished"] for r in rs),
+                      "final_success_mean": float(np.mean(final)), "final_success_min": float(np.min(final)),
+                      "final_success_max": float(np.max(final)),
+                      "steps_to_90_mean": float(np.mean(steps)), "steps_to_90_min": int(np.min(steps)),
+                      "steps_to_90_max": int(np.max(steps)), "wall_s_to_90_mean": float(np.mean(wall)),
+                      "not_reached": sum(r["steps_to_90"] is None for r in rs)}
+    return out
+
+
+def plot(runs: list[dict], path: Path, title: str) -> None:
+    """Success vs env steps and vs wall time: one line per variant (mean over seeds on the
+    common evaluation steps), the band from the worst to the best seed."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(5.5, 3.5))
-    for r in records:
-        ax.plot([c["step"] for c in r["curve"]], [c["success"] for c in r["curve"]], marker="o", ms=3,
-                label=f"{r['action']} ({r['env']})")
-    ax.axhline(0.9, color="grey", lw=0.8, ls="--")
-    ax.set_xlabel("env steps")
-    ax.set_ylabel("eval success rate")
-    ax.set_ylim(-0.02, 1.02)
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+    for i, label in enumerate(dict.fromkeys(r["label"] for r in runs)):
+        rs = [r for r in runs if r["label"] == label and r["curve"]]
+        if not rs:
+            continue
+        n = min(len(r["curve"]) for r in rs)
+        for ax, key in zip(axes, ("step", "wall_s")):
+            x = np.mean([[c[key] for c in r["curve"][:n]] for r in rs], axis=0)
+            y = np.array([[c["success"] for c in r["curve"][:n]] for r in rs])
+            ax.plot(x, y.mean(0), marker="o", ms=3, color=f"C{i}", label=f"{label} ({len(rs)} seeds)")
+            ax.fill_between(x, y.min(0), y.max(0), color=f"C{i}", alpha=0.2)
+    for ax, xlabel in zip(axes, ("env steps", "wall time (s, compile included)")):
+        ax.axhline(0.9, color="grey", lw=0.8, ls="--")
+        ax.set_xlabel(xlabel)
+        ax.set_ylim(-0.02, 1.02)
+    axes[0].set_ylabel("eval success rate")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-def main(argv=None):
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--env", choices=["arm", "auv"], default="arm")
-    ap.add_argument("--action", choices=["task", "twist", "raw", "both"], default="both")
-    ap.add_argument("--config", choices=sorted(CONFIGS), default="small")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["auv-raw", "auv-twist"])
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0])
+    ap.add_argument("--config", choices=sorted(training.CONFIGS), default="small")
     ap.add_argument("--timesteps", type=int, default=None, help="override the config's env-step budget")
-    ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results"))
+    ap.add_argument("--name", default=None, help="result file stem (default: the first variant's env)")
+    ap.add_argument("--out", default=str(RESULTS))
     args = ap.parse_args(argv)
-    actions = ["task", "raw"] if args.action == "both" else [args.action]
     env_info = environment()
-    kind = "gpu" if jax.devices()[0].platform == "gpu" else "cpu"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    stem = f"ppo_{args.env}_{args.config}_{kind}"
+    name = args.name or args.variants[0].split("-")[0]
+    stem = f"ppo_{name}_{args.config}_{training.device_kind()}"
+    path = out / f"{stem}.json"
+    # runs of other variants or seeds already in the file are kept (one file grows over several calls)
+    keep = json.loads(path.read_text())["runs"] if path.exists() else []
+    done = {(r["label"], r["seed"]) for r in keep if r["finished"]}
     records = []
 
-    def write(partial=None):  # after every evaluation: a run stopped at a time limit keeps its curve
-        runs = records + ([partial] if partial is not None else [])
-        (out / f"{stem}.json").write_text(json.dumps({"environment": env_info, "runs": runs}, indent=1))
-        plot(runs, out / f"{stem}.png", f"PPO (brax), {args.env}, {args.config} config, {env_info['device']}")
+    def write(partial=None):
+        runs = [r for r in keep if (r["label"], r["seed"]) not in {(q["label"], q["seed"]) for q in records}]
+        runs = runs + records + ([partial] if partial is not None else [])
+        path.write_text(json.dumps({"environment": env_info, "summary": summarize(runs), "runs": runs}, indent=1))
+        plot(runs, out / f"{stem}.png", f"PPO (brax), {args.config} config, {env_info['device']}")
 
-    for a in actions:
-        records.append(train(args.env, a, args.config, args.seed, timesteps=args.timesteps, on_eval=write))
-        write()
-    for r in records:
-        s90 = "not reached" if r["steps_to_90"] is None else f"{r['steps_to_90']:,} steps / {r['wall_s_to_90']:.0f} s"
-        print(f"{r['env']:>24} ({r['action']}): final success {r['final_success']:.2f}, 90 %: {s90}, "
-              f"total {r['wall_s']:.0f} s")
+    for seed in args.seeds:
+        for v in args.variants:
+            if (v, seed) in done:
+                continue
+            env_name, kwargs = variant_kwargs(v, args.config)
+            records.append(training.train(env_name, args.config, seed, env_kwargs=kwargs,
+                                          timesteps=args.timesteps, label=v, on_eval=write))
+            write()
+    for label, s in summarize(records).items():
+        print(f"{label:>16}: final success {s['final_success_mean']:.2f} [{s['final_success_min']:.2f}, "
+              f"{s['final_success_max']:.2f}], steps to 90 % {s['steps_to_90_mean']:,.0f} "
+              f"({s['not_reached']} of {len(s['seeds'])} seeds not reached)")
     return 0
 
 

@@ -18,7 +18,8 @@ applied (arm: zero joint velocity with gravity compensation; AUV: zero thrust).
 * :class:`AUVVelocityLayer` — action ``a ∈ [-1, 1]⁴``: level 0 keeps the
   vehicle level (roll, pitch → 0), level 1 takes the body twist on surge, sway,
   heave and yaw ``[0.5 m/s ×3; 0.5 rad/s] · a`` (hull frame), level 2 least
-  thrust; thrust limits. ``mode="wrench"``: the body wrench ``[40 N ×3; 10 N·m] · a``
+  thrust; thrust limits; the twist is tracked with the time constant
+  ``time_constant`` (wrench ``(M / τ)(ν* − ν)``). ``mode="wrench"``: the body wrench ``[40 N ×3; 10 N·m] · a``
   on those axes instead. A velocity layer over all six axes would hold any
   roll or pitch it is given, cancelling the hull's own righting moment.
 """
@@ -98,7 +99,7 @@ class AUVVelocityLayer:
 
     def __init__(self, env: AUVStationKeeping, mode: str = "velocity", max_linear: float = 0.5,
                  max_angular: float = 0.5, max_force: float = 40.0, max_torque: float = 10.0,
-                 iterations: int = 20):
+                 time_constant: float = 0.5, iterations: int = 20):
         if mode not in ("velocity", "wrench"):
             raise ValueError(f"mode must be 'velocity' or 'wrench', got {mode!r}")
         ctrl = qpjax.AUVController(env.model, vehicle="hull", dt=env.control_dt,
@@ -116,6 +117,10 @@ class AUVVelocityLayer:
         p = self.controller.init_params()
         p["level"] = p["level"]._replace(selection=np.array([0, 0, 0, 1, 1, 0.0]))
         p["motion"] = p["motion"]._replace(selection=np.array([1, 1, 1, 0, 0, 1.0]))
+        if mode == "velocity":  # the task's default gain 2 M tracks a twist with a 0.5 s time constant
+            if not time_constant > 0:
+                raise ValueError(f"time_constant must be > 0 s, got {time_constant}")
+            p["motion"] = p["motion"]._replace(gain=p["motion"].gain * (0.5 / time_constant))
         self.params = p
         self.body = env.body
 

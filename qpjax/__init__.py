@@ -9,11 +9,10 @@ from qpjax._startup import ensure_cpu_flags as _ensure_cpu_flags, ensure_headles
 _ensure_cpu_flags()  # before jax initialises its backends
 _ensure_headless_gl()  # before mujoco is imported
 
-from qpjax.hierarchy import HierarchySolution, level_costs, levels_by_priority, solve_hierarchy  # noqa: E402
-from qpjax.options import SolverOptions  # noqa: E402
+from qpjax.solver import (HierarchySolution, SolverOptions, Status, level_costs, levels_by_priority,  # noqa: E402
+                          solve_hierarchy)
 from qpjax.priority import Priority, TaskWeight  # noqa: E402
-from qpjax.status import Status  # noqa: E402
-from qpjax.terms import Equality, Inequality, LeastSquares, Linear  # noqa: E402
+from qpjax.solver import Equality, Inequality, LeastSquares, Linear  # noqa: E402
 from qpjax import constraints, models, rotation, sharding, tasks  # noqa: E402
 from qpjax.controllers import AUVCommand, AUVController, KinematicTreeCommand, KinematicTreeController  # noqa: E402
 

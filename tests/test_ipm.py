@@ -1,7 +1,7 @@
 """qpjax's own unrolled linear algebra against float64 references: the interior
-point (qpjax.ipm) against NumPy's Cholesky, Clarabel's QP solution, qpax (the
+point (qpjax.solver.ipm) against NumPy's Cholesky, Clarabel's QP solution, qpax (the
 backend it replaces) and central finite differences; the Gram–Schmidt null-space
-projector (qpjax.nullspace) against NumPy's pseudo-inverse."""
+projector (qpjax.solver.nullspace) against NumPy's pseudo-inverse."""
 
 import clarabel
 import jax
@@ -12,8 +12,8 @@ import qpax
 import scipy.sparse as sp
 
 import qpjax
-from qpjax import ipm, nullspace
-from qpjax.qp import solve_qp
+from qpjax.solver import ipm, linalg, nullspace
+from qpjax.solver.qp import solve_qp
 
 
 N, P, B = 5, 12, 6
@@ -44,9 +44,9 @@ def clarabel_x(Q, q, G, h):
 @pytest.mark.parametrize("n", [N, 14])  # scalar-unrolled and column forms (ipm.SCALAR_UNROLL_MAX_N)
 def test_cholesky_and_solve_match_numpy(n):
     Q, q, _, _ = random_qps(1, n=n, p=2 * n + 2)
-    L = jax.vmap(ipm.cholesky)(jnp.asarray(Q))
+    L = jax.vmap(linalg.cholesky)(jnp.asarray(Q))
     np.testing.assert_allclose(L, np.linalg.cholesky(Q), rtol=1e-12, atol=1e-12)
-    x = jax.vmap(ipm.cho_solve)(L, jnp.asarray(q))
+    x = jax.vmap(linalg.cho_solve)(L, jnp.asarray(q))
     np.testing.assert_allclose(x, np.linalg.solve(Q, q[..., None])[..., 0], rtol=1e-10, atol=1e-10)
 
 

@@ -14,7 +14,7 @@ import qpjax
 from qpjax import constraints as C
 from qpjax import models
 from qpjax import tasks as T
-from qpjax.hierarchy import level_costs
+from qpjax.solver.hierarchy import level_costs
 from qpjax.testing.reference import lexicographic, reference_hierarchy
 
 F32 = jnp.float32

@@ -32,9 +32,9 @@ from mujoco import mjx
 from qpjax import kinematics
 from qpjax.controllers.base import (ControllerBase, as_arrays, check_params, default_params, lower_and_solve,
                                     make_data, used_variables)
-from qpjax.hierarchy import full_precision
-from qpjax.options import SolverOptions
-from qpjax.status import Status
+from qpjax.solver.linalg import full_precision
+from qpjax.solver.options import SolverOptions
+from qpjax.solver.status import Status
 from qpjax.tasks.body import BodyForceTask, BodyPoseTask, BodyVelocityTask
 from qpjax.tasks.vehicle import (VehicleContext, VehicleForceTask, VehiclePoseTask, VehicleState,
                                  VehicleVelocityTask)

@@ -15,11 +15,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from qpjax.constraints.base import Constraint
-from qpjax.hierarchy import levels_by_priority, solve_hierarchy
-from qpjax.options import SolverOptions
+from qpjax.solver.hierarchy import levels_by_priority, solve_hierarchy
+from qpjax.solver.options import SolverOptions
 from qpjax.priority import Priority
 from qpjax.tasks.base import Task
-from qpjax.terms import Inequality, LeastSquares
+from qpjax.solver.terms import Inequality, LeastSquares
 from qpjax.variables import Variables
 
 

@@ -32,15 +32,17 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
-from qpjax import ipm, kinematics
+from qpjax import kinematics
+from qpjax.solver import linalg
 from qpjax.constraints.joint import JointForceConstraint
 from qpjax.context import BuildContext, State
 from qpjax.controllers.base import (ControllerBase, LoweredHierarchy, as_arrays, check_params, default_params,
                                     lower, make_data, used_variables)
-from qpjax.hierarchy import full_precision, solve_hierarchy
-from qpjax.options import SolverOptions
-from qpjax.status import Status
-from qpjax.terms import Equality
+from qpjax.solver.hierarchy import solve_hierarchy
+from qpjax.solver.linalg import full_precision
+from qpjax.solver.options import SolverOptions
+from qpjax.solver.status import Status
+from qpjax.solver.terms import Equality
 from qpjax.variables import JOINT_FORCE, JOINT_VELOCITY, ORDER, Variables
 
 
@@ -178,7 +180,7 @@ class BuiltKinematicTreeController:
         if self.velocity_output:
             if v is None:
                 # M is SPD: the unrolled Cholesky (no LAPACK call inside a batched loop)
-                v = kin.qdot + dt * ipm.cho_solve(ipm.cholesky(kin.M), tau)
+                v = kin.qdot + dt * linalg.cho_solve(linalg.cholesky(kin.M), tau)
             velocity = jnp.where(ok & jnp.isfinite(v), v, 0.0)
         if self.force_output:
             if tau is None:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from qpjax.terms import Equality, Inequality, LeastSquares
+from qpjax.solver.terms import Equality, Inequality, LeastSquares
 from qpjax.testing.reference import reference_hierarchy
 
 CLASSES = ("plain", "saturated", "local_infeasible", "cost_scale", "row_scale", "huge_bounds", "bad_values")

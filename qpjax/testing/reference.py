@@ -6,7 +6,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from qpjax.terms import Equality, Inequality, LeastSquares, Linear
+from qpjax.solver.terms import Equality, Inequality, LeastSquares, Linear
 
 
 def _terms(level):

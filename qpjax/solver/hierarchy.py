@@ -15,7 +15,7 @@ Freezing (``SolverOptions.method``):
 
 * ``"nullspace"``: stack ``F = [C; A_j (j above k); C_k]``, take ``x = x_b + P z``
   with ``x_b = x*_{k−1} + F⁺ r`` (``r`` the equality residual) and ``P`` the
-  projector onto ``null(F)`` (:mod:`qpjax.nullspace`); the level QP is then in
+  projector onto ``null(F)`` (:mod:`qpjax.solver.nullspace`); the level QP is then in
   ``z`` with inequalities only. Redundant rows cost nothing and
   the frozen values hold to the rank tolerance.
 * ``"band"``: ``|A_j x − A_j x*_{k−1}| ≤ band`` as inequalities; equalities go to
@@ -24,7 +24,6 @@ Freezing (``SolverOptions.method``):
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -32,11 +31,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from qpjax import nullspace
-from qpjax.options import ResolvedOptions, SolverOptions
-from qpjax.qp import kkt_residual, row_violation, solve_qp
-from qpjax.status import Status
-from qpjax.terms import Equality, Inequality, LeastSquares, Linear
+from qpjax.solver import nullspace
+from qpjax.solver.linalg import full_precision
+from qpjax.solver.options import ResolvedOptions, SolverOptions
+from qpjax.solver.qp import kkt_residual, row_violation, solve_qp
+from qpjax.solver.status import Status
+from qpjax.solver.terms import Equality, Inequality, LeastSquares, Linear
 
 
 class HierarchySolution(NamedTuple):
@@ -310,18 +310,6 @@ def _update_active(score, z, s, ok, opts: ResolvedOptions):
     return jnp.where(strong, jnp.maximum(score, z), score)
 
 
-def full_precision(fn):
-    """Trace ``fn`` with every matrix product at full float32/float64 precision: on
-    GPUs jax's default lets float32 products run in reduced-precision tensor-core
-    formats, which wrecks the small, ill-conditioned systems of a QP (measured on
-    an H200: 0.1 % of random arm controller solves passed the status check)."""
-    @functools.wraps(fn)
-    def wrapped(*args, **kwargs):
-        with jax.default_matmul_precision("highest"):
-            return fn(*args, **kwargs)
-    return wrapped
-
-
 @full_precision
 def solve_hierarchy(
     levels: Sequence,
@@ -346,7 +334,7 @@ def solve_hierarchy(
         :class:`HierarchySolution`. Never NaN: a level whose inputs are not
         finite, whose weights are negative, or whose QP did not reach the status
         tolerance (every row of its KKT conditions, and every constraint row in
-        ``x``, relative to its own size: :func:`qpjax.qp.kkt_residual`) is not
+        ``x``, relative to its own size: :func:`qpjax.solver.qp.kkt_residual`) is not
         solved. An inequality bound ``h_i = +inf`` means no constraint (the row
         is dropped); ``−inf`` or NaN in any input is invalid.
 

@@ -7,7 +7,7 @@
 
 Solvers. With inequalities and no equalities (every level of the default
 ``"nullspace"`` method), ``backend="ipm"`` (default) runs qpjax's own
-fixed-iteration interior point (:mod:`qpjax.ipm`, unrolled for small dense
+fixed-iteration interior point (:mod:`qpjax.solver.ipm`, unrolled for small dense
 problems); ``backend="qpax"`` runs qpax's explicit PDIP, the reference it is
 tested against. With equalities and inequalities (the ``"band"`` method with
 equality constraints) qpax runs in either case. Without inequalities one KKT
@@ -19,7 +19,7 @@ Both backends here sit in a ``custom_vjp`` of qpjax's own: the forward pass
 returns the duals too (the hierarchy judges convergence from its own
 residuals), and the backward pass differentiates the KKT conditions at the
 solution relaxed to complementarity ``s_i z_i = κ`` (``qpax.relax_qp``, or
-:func:`qpjax.ipm.centre`), with ``κ`` a solver option. At ``κ → 0`` these are the exact implicit gradients of
+:func:`qpjax.solver.ipm.centre`), with ``κ`` a solver option. At ``κ → 0`` these are the exact implicit gradients of
 the QP; at an active bound they are discontinuous, and ``κ > 0`` replaces the
 kink by a smooth transition of width about ``√κ`` in the constraint slack.
 """
@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import qpax
 from qpax.explicit.pdip import factorize_kkt, solve_kkt_rhs
 
-from qpjax import ipm, nullspace
+from qpjax.solver import ipm, linalg, nullspace
 
 
 class QPSolution(NamedTuple):
@@ -62,10 +62,10 @@ def _kkt_solve(Q, q, C, d, proximal):
     n, m = Q.shape[0], C.shape[0]
     empty = jnp.zeros(0, q.dtype)
     if m == 0:
-        L = ipm.cholesky(Q + proximal * jnp.eye(n, dtype=Q.dtype))
-        x = ipm.cho_solve(L, -q)
+        L = linalg.cholesky(Q + proximal * jnp.eye(n, dtype=Q.dtype))
+        x = linalg.cho_solve(L, -q)
         for _ in range(2):
-            x = x - ipm.cho_solve(L, Q @ x + q)
+            x = x - linalg.cho_solve(L, Q @ x + q)
         return QPSolution(x, empty, empty, empty)
     Q = Q + proximal * jnp.eye(n, dtype=Q.dtype)
     K = jnp.block([[Q, C.T], [C, jnp.zeros((m, m), Q.dtype)]])
@@ -152,8 +152,8 @@ def _active_set_adjoint(Q, G, s, z, g, rank_tolerance):
     G_a = G[idx] * chosen[:, None]
     pinv, P = nullspace.decompose(G_a, rank_tolerance)
     c = 1.0 + jnp.trace(Q) / n
-    L = ipm.cholesky(P @ Q @ P + c * (jnp.eye(n, dtype=Q.dtype) - P))
-    dx = -P @ ipm.cho_solve(L, P @ g)
+    L = linalg.cholesky(P @ Q @ P + c * (jnp.eye(n, dtype=Q.dtype) - P))
+    dx = -P @ linalg.cho_solve(L, P @ g)
     dlam_a = -(pinv.T @ (g + Q @ dx)) * chosen
     dlam_t = jnp.zeros((p,), Q.dtype).at[idx].add(dlam_a)
     return dx, dlam_t, jnp.where(active, z, 0.0)
@@ -191,7 +191,7 @@ def _solve_ipm_bwd(iterations, tolerance, kappa, rank_tolerance, res, cotangent)
         dx, dlam_t, zr = _active_set_adjoint(Q, G, sr, zr, cotangent.x, rank_tolerance)
     else:
         w, L = ipm.kkt_factor(Q, G, sr, zr)
-        dx = ipm.cho_solve(L, -cotangent.x)
+        dx = linalg.cho_solve(L, -cotangent.x)
         dlam_t = w * (G @ dx)
     dQ = 0.5 * (jnp.outer(dx, xr) + jnp.outer(xr, dx))
     dG = jnp.outer(dlam_t, xr) + jnp.outer(zr, dx)

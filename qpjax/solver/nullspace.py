@@ -14,7 +14,7 @@ compute them, with the same results wherever the rank is clear:
   (modified Gram–Schmidt, twice, unrolled over the static sizes), a row whose
   remainder is below ``rtol`` times the largest row norm counted as dependent;
   ``F = T Q`` with ``Q`` the orthonormal rows, ``P = I − QᵀQ``,
-  ``F⁺ = Qᵀ (TᵀT)⁻¹ Tᵀ``. Elementwise arithmetic only, like :mod:`qpjax.ipm`:
+  ``F⁺ = Qᵀ (TᵀT)⁻¹ Tᵀ``. Elementwise arithmetic only, like :mod:`qpjax.solver.ipm`:
   a batched SVD (LAPACK / cuSOLVER per problem) was most of a 2-level solve.
 * ``"svd"``: one singular value decomposition ``F = U S Vᵀ`` with
   ``σ_i ≤ rtol σ_max`` counted as zero (the reference in the tests).
@@ -33,6 +33,8 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
+from qpjax.solver.linalg import cho_solve, cholesky
+
 
 def _primal_svd(F, rtol):
     r, n = F.shape
@@ -48,7 +50,6 @@ def _primal_svd(F, rtol):
 
 
 def _primal_gram_schmidt(F, rtol):
-    from qpjax.ipm import cho_solve, cholesky
     r, n = F.shape
     dtype = F.dtype
     tiny = jnp.finfo(dtype).tiny

@@ -29,7 +29,7 @@ cycle (measured on Panda pose levels: residual 1e-4 → 4e-2 → 2e-3 → 5e-4 w
 period 4), and the last iterate is then not the best one.
 
 :func:`centre` runs Newton steps towards ``s∘z = κ`` (the relaxed point at
-which :mod:`qpjax.qp` takes implicit gradients), and :func:`kkt_factor` /
+which :mod:`qpjax.solver.qp` takes implicit gradients), and :func:`kkt_factor` /
 :func:`reduced_solve` are the linear algebra the backward pass reuses.
 """
 
@@ -37,6 +37,8 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+
+from qpjax.solver.linalg import cho_solve, cholesky
 
 
 class IPMState(NamedTuple):
@@ -56,83 +58,6 @@ def _mv(A, x):
 def _mtv(A, y):
     """``Aᵀ y``, likewise."""
     return jnp.sum(A * y[:, None], axis=0)
-
-
-def _dot(a, b):
-    """``Σ a_k b_k`` over two Python lists of scalars (0 for empty lists)."""
-    out = 0.0
-    for u, v in zip(a, b):
-        out = out + u * v
-    return out
-
-
-# Up to this size the factorisation and solves are unrolled into scalar
-# arithmetic (O(n³) expressions); above it they loop over columns with vector
-# operations (O(n) expressions): measured on the CPU, the 14-variable torque
-# controller compiled in 57 s and ran 30 % slower fully unrolled.
-SCALAR_UNROLL_MAX_N = 10
-
-
-def _cholesky_columns(H):
-    n = H.shape[-1]
-    tiny = jnp.finfo(H.dtype).tiny
-    rows = jnp.arange(n)
-    L = jnp.zeros_like(H)
-    for j in range(n):
-        v = H[:, j] - jnp.sum(L * L[j][None, :], axis=1)  # L's columns ≥ j are still 0
-        pivot = jnp.sqrt(jnp.maximum(v[j], tiny))
-        L = L.at[:, j].set(jnp.where(rows >= j, v / pivot, 0.0))
-    return L
-
-
-def _cho_solve_columns(L, b):
-    n = L.shape[-1]
-    y = jnp.zeros_like(b)
-    for i in range(n):
-        y = y.at[i].set((b[i] - jnp.sum(L[i] * y)) / L[i, i])
-    x = jnp.zeros_like(b)
-    for i in reversed(range(n)):
-        x = x.at[i].set((y[i] - jnp.sum(L[:, i] * x)) / L[i, i])
-    return x
-
-
-def cholesky(H: jax.Array) -> jax.Array:
-    """Lower factor ``L (n, n)`` of ``H = L Lᵀ``, unrolled into scalar arithmetic
-    (``n ≤ SCALAR_UNROLL_MAX_N``; column by column above).
-
-    Every entry is its own scalar expression, so under ``vmap`` each becomes one
-    contiguous vector over the batch and XLA fuses the whole factorisation into
-    elementwise loops (one thread per problem on a GPU). A pivot below the
-    dtype's ``tiny`` is replaced by ``tiny`` (no NaN; a singular ``H`` then gives
-    a large, finite solution that the caller's residual check rejects)."""
-    n = H.shape[-1]
-    if n > SCALAR_UNROLL_MAX_N:
-        return _cholesky_columns(H)
-    tiny = jnp.finfo(H.dtype).tiny
-    L = [[None] * n for _ in range(n)]
-    for j in range(n):
-        pivot = jnp.sqrt(jnp.maximum(H[j, j] - _dot(L[j][:j], L[j][:j]), tiny))
-        L[j][j] = pivot
-        inv = 1.0 / pivot
-        for i in range(j + 1, n):
-            L[i][j] = (H[i, j] - _dot(L[i][:j], L[j][:j])) * inv
-    zero = jnp.zeros((), H.dtype)
-    return jnp.stack([jnp.stack([L[i][j] if j <= i else zero for j in range(n)]) for i in range(n)])
-
-
-def cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
-    """``x = (L Lᵀ)⁻¹ b`` for ``b (n,)`` by forward and back substitution, unrolled."""
-    n = L.shape[-1]
-    if n > SCALAR_UNROLL_MAX_N:
-        return _cho_solve_columns(L, b)
-    Ls = [[L[i, j] for j in range(i + 1)] for i in range(n)]
-    y = []
-    for i in range(n):
-        y.append((b[i] - _dot(Ls[i][:i], y)) / Ls[i][i])
-    x = [None] * n
-    for i in reversed(range(n)):
-        x[i] = (y[i] - _dot([Ls[k][i] for k in range(i + 1, n)], x[i + 1:])) / Ls[i][i]
-    return jnp.stack(x)
 
 
 def kkt_factor(Q, G, s, z):

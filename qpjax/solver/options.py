@@ -63,7 +63,7 @@ class SolverOptions:
             ``target_kappa``). ``None``: 1e-8 in float64, 1e-5 in float32.
         backend: the level QP solver. ``"ipm"`` (default): qpjax's own
             fixed-iteration predictor-corrector interior point, unrolled for small
-            dense QPs (:mod:`qpjax.ipm`; ``benchmarks/peers.py`` has the
+            dense QPs (:mod:`qpjax.solver.ipm`; ``benchmarks/peers.py`` has the
             numbers). ``"qpax"``: qpax's explicit backend, the reference (and the
             solver used for a level with both equalities and inequalities,
             which only the ``"band"`` method produces).

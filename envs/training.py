@@ -1,0 +1,94 @@
+"""PPO (brax's trainer) on the qpjax envs: one run is an env (by registered name,
+with its own and its action layer's keyword arguments), a PPO budget and a seed.
+
+:func:`train` returns a record: the evaluation curve (env steps, wall time,
+success rate, return, mean position error), env steps and wall time to 90 %
+success, the final success. Success is measured by brax's evaluator with the
+policy's mean action (``deterministic_eval``): ``eval/episode_success`` is the
+fraction of eval episodes that end within tolerance (an env's
+``metrics["success"]`` is 1 only at a successful last step).
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+
+import envs
+from envs.brax_training import wrap_for_brax_training
+
+# PPO budgets: "tiny" for the test, "small" for a CPU (minutes), "full" for one GPU
+CONFIGS = {
+    "tiny": dict(num_timesteps=512, num_envs=8, batch_size=8, num_minibatches=2, unroll_length=8,
+                 num_updates_per_batch=1, num_evals=1, num_eval_envs=8),  # one eval, after training
+    "small": dict(num_timesteps=300_000, num_envs=64, batch_size=64, num_minibatches=4, unroll_length=10,
+                  num_updates_per_batch=4, num_evals=11, num_eval_envs=64),
+    "full": dict(num_timesteps=10_000_000, num_envs=2048, batch_size=512, num_minibatches=8, unroll_length=10,
+                 num_updates_per_batch=4, num_evals=21, num_eval_envs=512),
+}
+# PPO's remaining settings, the same for every env and action space
+HYPERPARAMETERS = dict(learning_rate=3e-4, entropy_cost=1e-3, discounting=0.97, reward_scaling=0.1,
+                       normalize_observations=True, action_repeat=1, deterministic_eval=True)
+
+
+def train(env_name: str, config: str = "small", seed: int = 0, env_kwargs: dict | None = None,
+          timesteps: int | None = None, ppo_kwargs: dict | None = None, progress: bool = True,
+          on_eval=None, label: str | None = None) -> dict:
+    """Train one PPO policy on ``envs.make_core(env_name, **env_kwargs)``.
+
+    Args:
+        env_name: a registered core (``"AUVStationKeepingTwist"``); an action
+            layer's keyword arguments go in ``env_kwargs["layer_kwargs"]``.
+        config: a key of :data:`CONFIGS` (the budget and batch sizes).
+        timesteps: overrides the config's env-step budget.
+        ppo_kwargs: overrides of :data:`HYPERPARAMETERS`.
+        on_eval: called after every evaluation with the record so far.
+        label: the run's name in the record (default: ``env_name``).
+    """
+    from brax.training.agents.ppo.train import train as ppo_train
+
+    cfg = dict(CONFIGS[config])
+    if timesteps is not None:
+        cfg["num_timesteps"] = int(timesteps)
+    hyper = dict(HYPERPARAMETERS, **(ppo_kwargs or {}))
+    env = envs.make_core(env_name, **(env_kwargs or {}))
+    base = env.env if isinstance(env, envs.TaskSpaceEnv) else env
+    curve = []
+    t0 = time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=cfg["num_timesteps"], desc=label or env_name, unit="step", leave=True)
+
+    def record(finished=True):
+        reached = [c for c in curve if c["success"] >= 0.9]
+        return {"label": label or env_name, "env": env_name, "env_kwargs": env_kwargs or {}, "config": config,
+                "seed": seed, "ppo": dict(cfg, **hyper), "episode_steps": base.episode_steps,
+                "control_dt": base.control_dt, "curve": list(curve),
+                "steps_to_90": reached[0]["step"] if reached else None,
+                "wall_s_to_90": reached[0]["wall_s"] if reached else None,
+                "final_success": curve[-1]["success"] if curve else None,
+                "wall_s": time.perf_counter() - t0, "finished": finished}
+
+    def progress_fn(step, metrics):
+        curve.append({"step": int(step), "wall_s": time.perf_counter() - t0,
+                      "success": float(metrics["eval/episode_success"]),
+                      "reward": float(metrics["eval/episode_reward"]),
+                      "position_error": float(metrics["eval/episode_position_error"]) / base.episode_steps})
+        if bar is not None:
+            bar.update(int(step) - bar.n)
+            bar.set_postfix(success=f"{curve[-1]['success']:.2f}")
+        if on_eval is not None:
+            on_eval(record(finished=False))
+
+    ppo_train(environment=env, episode_length=base.episode_steps, wrap_env_fn=wrap_for_brax_training,
+              seed=seed, progress_fn=progress_fn, **hyper, **cfg)
+    if bar is not None:
+        bar.close()
+    return record()
+
+
+def device_kind() -> str:
+    """``"gpu"`` or ``"cpu"``: the platform the runs use (for result file names)."""
+    return "gpu" if jax.devices()[0].platform == "gpu" else "cpu"
