@@ -12,7 +12,7 @@
 # The GPU machine has no network: benchmarks/pack_gpu_site.sh packs what the
 # runs need into .gsite/ (carry it; the script's header has the unpack line).
 #
-# Results land in benchmarks/results/ (PPO runs in benchmarks/results/gpu_ppo_<env>_<action>/);
+# Results land in benchmarks/results/ (PPO: ppo_<name>_full_gpu.json / .png);
 # with $OUT set, the log and a tarball of them are copied there.
 set -u
 cd "$(dirname "$0")/.."
@@ -42,10 +42,10 @@ case "$1" in
     run "${MINKWARP_LIMIT:-150}" python3 benchmarks/mink_warp_peer.py
     ;;
   ppo)
-    for spec in ${PPO_RUNS:-arm:task:150 arm:raw:150 auv:task:110 auv:raw:110}; do  # env:action:limit_s
-      IFS=: read -r env action limit <<< "$spec"
-      run "$limit" python3 benchmarks/train_ppo.py --env "$env" --action "$action" --config full \
-        ${PPO_TIMESTEPS:+--timesteps $PPO_TIMESTEPS} --out "benchmarks/results/gpu_ppo_${env}_${action}"
+    for spec in ${PPO_RUNS:-arm:arm-twist:150 arm:arm-raw:150 auv:auv-twist:110 auv:auv-raw:110}; do  # name:variant:limit_s
+      IFS=: read -r name variant limit <<< "$spec"
+      run "$limit" python3 -m benchmarks.train_ppo --variants "$variant" --name "$name" --config full \
+        --seeds ${PPO_SEEDS:-0} ${PPO_TIMESTEPS:+--timesteps $PPO_TIMESTEPS}
     done
     ;;
   *) echo "usage: $0 profile|bench|minkwarp|ppo" >&2; exit 2 ;;

@@ -14,17 +14,18 @@ sys.path.insert(0, str(ROOT / "examples"))
 
 import tune_gains  # noqa: E402
 
-from benchmarks import train_ppo  # noqa: E402
+from envs import training  # noqa: E402
 
 pytestmark = pytest.mark.slow  # compile-heavy: the full suite only (`pytest -m "not slow"` skips it)
 
 
 def test_tiny_ppo_through_the_action_layer_runs():
-    record = train_ppo.train("auv", "task", "tiny", seed=0, progress=False)
+    record = training.train("AUVStationKeepingWrench", "tiny", seed=0, env_kwargs={"episode_seconds": 0.2},
+                            progress=False)
     # one evaluation, after training (brax compiles its evaluator a second time for
     # the initial eval's parameters, ~40 s on CI's CPU, so the tiny config skips it)
     assert len(record["curve"]) == 1
-    assert record["curve"][-1]["step"] >= train_ppo.CONFIGS["tiny"]["num_timesteps"]
+    assert record["curve"][-1]["step"] >= training.CONFIGS["tiny"]["num_timesteps"]
     for c in record["curve"]:
         assert np.isfinite(c["reward"]) and np.isfinite(c["position_error"])
         assert 0.0 <= c["success"] <= 1.0
