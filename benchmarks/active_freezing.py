@@ -34,7 +34,9 @@ def run(levels, freeze, shift):
     c.options = dataclasses.replace(c.options, freeze_active=freeze)
     params, data = batched_inputs(model, c, B)
     if shift:
-        params["reach"] = params["reach"]._replace(position=params["reach"].position + jnp.asarray([0.5, 0.3, 0.2]))
+        params["reach"] = params["reach"]._replace(
+            position_target=params["reach"].position_target + jnp.asarray([0.5, 0.3, 0.2])
+        )
     solve = jax.jit(jax.vmap(c.solve))
     compile_s, run_s = time_jax(solve, params, data, repeats=5)
     H = jax.jit(jax.vmap(c.hierarchy))(params, data)
@@ -45,28 +47,54 @@ def run(levels, freeze, shift):
         hi = jax.tree.map(lambda a: np.asarray(a[i]), H)
         xs, ok = reference_hierarchy(hi.levels, hi.inequalities, hi.equalities)
         h64 = jax.tree.map(lambda a: np.asarray(a, np.float64), hi.levels)
-        if not all(ok) or lexicographic(np.asarray(level_costs(h64, np.asarray(sol.x[i], np.float64))),
-                                        np.asarray(level_costs(h64, xs[-1])), 1e-3) > 0:
+        if (
+            not all(ok)
+            or lexicographic(
+                np.asarray(level_costs(h64, np.asarray(sol.x[i], np.float64))),
+                np.asarray(level_costs(h64, xs[-1])),
+                1e-3,
+            )
+            > 0
+        ):
             worse += 1
-    row = dict(controller=f"{levels}{' far targets' if shift else ''}", freeze_active=freeze,
-               solved=float(np.mean(st == 0)), level_solved=np.asarray(sol.level_solved).mean(0).round(4).tolist(),
-               solved_but_worse=worse, us_per_solve=run_s / B * 1e6, compile_s=compile_s)
+    row = dict(
+        controller=f"{levels}{' far targets' if shift else ''}",
+        freeze_active=freeze,
+        solved=float(np.mean(st == 0)),
+        level_solved=np.asarray(sol.level_solved).mean(0).round(4).tolist(),
+        solved_but_worse=worse,
+        us_per_solve=run_s / B * 1e6,
+        compile_s=compile_s,
+    )
     print(row, flush=True)
     return row
 
 
 def main():
-    rows = [run(levels, freeze, shift) for levels in ("2L", "3L") for shift in (False, True)
-            for freeze in (False, True)]
+    rows = [
+        run(levels, freeze, shift) for levels in ("2L", "3L") for shift in (False, True) for freeze in (False, True)
+    ]
     env = environment()
-    lines = ["# Freezing strongly active rows", "",
-             f"{env['device']}, {env['date']}; `benchmarks/active_freezing.py`, batch {B}, float32. "
-             "`solved but worse`: reported SOLUTION_FOUND with a level cost more than 1e-3 (relative) above the "
-             "float64 reference, lexicographically.", ""]
-    lines += markdown_table(rows, [("controller", "controller", "s"), ("freeze_active", "freeze_active", ""),
-                                   ("solved", "solved", ".4f"), ("per level", "level_solved", ""),
-                                   ("solved but worse", "solved_but_worse", "d"),
-                                   ("µs per solve", "us_per_solve", ".1f"), ("compile s", "compile_s", ".1f")])
+    lines = [
+        "# Freezing strongly active rows",
+        "",
+        f"{env['device']}, {env['date']}; `benchmarks/active_freezing.py`, batch {B}, float32. "
+        "`solved but worse`: reported SOLUTION_FOUND with a level cost more than 1e-3 (relative) above the "
+        "float64 reference, lexicographically.",
+        "",
+    ]
+    lines += markdown_table(
+        rows,
+        [
+            ("controller", "controller", "s"),
+            ("freeze_active", "freeze_active", ""),
+            ("solved", "solved", ".4f"),
+            ("per level", "level_solved", ""),
+            ("solved but worse", "solved_but_worse", "d"),
+            ("µs per solve", "us_per_solve", ".1f"),
+            ("compile s", "compile_s", ".1f"),
+        ],
+    )
     save("active_freezing", {"environment": env, "rows": rows}, "\n".join(lines) + "\n")
 
 

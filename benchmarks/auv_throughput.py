@@ -11,13 +11,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.common import environment, markdown_table, save, time_jax  # noqa: E402
-
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import qpjax  # noqa: E402
+from benchmarks.common import environment, markdown_table, save, time_jax  # noqa: E402
 from qpjax import constraints, models, tasks  # noqa: E402
 
 
@@ -57,16 +56,34 @@ def main():
         p, data = batch_inputs(c, B)
         compile_s, run_s = time_jax(solve, p, data, repeats=5)
         status = np.asarray(solve(p, data).status)
-        row = dict(batch=B, compile_s=compile_s, run_s=run_s, solves_per_s=B / run_s, us_per_solve=run_s / B * 1e6,
-                   solution_found=float(np.mean(status == 0)), partial=float(np.mean(status == 1)))
+        row = dict(
+            batch=B,
+            compile_s=compile_s,
+            run_s=run_s,
+            solves_per_s=B / run_s,
+            us_per_solve=run_s / B * 1e6,
+            solution_found=float(np.mean(status == 0)),
+            partial=float(np.mean(status == 1)),
+        )
         rows.append(row)
         print(row, flush=True)
     env = environment()
-    lines = [f"# 8-thruster ROV allocation, 2 levels + thrust limits ({env['device']}, {env['cpu_count']} CPU cores, "
-             f"jax {env['versions'].get('jax')}, float32, {args.iterations} iterations a level, {env['date']})", "",
-             *markdown_table(rows, [("batch", "batch", "d"), ("solves/s", "solves_per_s", ".3g"),
-                                    ("µs/solve", "us_per_solve", ".3g"), ("compile s", "compile_s", ".1f"),
-                                    ("all levels solved", "solution_found", ".3f"), ("partial", "partial", ".3f")])]
+    lines = [
+        f"# 8-thruster ROV allocation, 2 levels + thrust limits ({env['device']}, {env['cpu_count']} CPU cores, "
+        f"jax {env['versions'].get('jax')}, float32, {args.iterations} iterations a level, {env['date']})",
+        "",
+        *markdown_table(
+            rows,
+            [
+                ("batch", "batch", "d"),
+                ("solves/s", "solves_per_s", ".3g"),
+                ("µs/solve", "us_per_solve", ".3g"),
+                ("compile s", "compile_s", ".1f"),
+                ("all levels solved", "solution_found", ".3f"),
+                ("partial", "partial", ".3f"),
+            ],
+        ),
+    ]
     save("auv_throughput", {"environment": env, "results": rows}, "\n".join(lines) + "\n")
 
 

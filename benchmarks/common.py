@@ -11,8 +11,9 @@ import time
 from importlib import metadata
 from pathlib import Path
 
-import qpjax  # noqa: F401  (XLA flags before jax starts)
 import jax
+
+import qpjax  # noqa: F401  (XLA flags before jax starts)
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -20,8 +21,21 @@ RESULTS = Path(__file__).resolve().parent / "results"
 def environment() -> dict:
     dev = jax.devices()[0]
     versions = {}
-    for pkg in ("jax", "jaxlib", "qpax", "mujoco", "mujoco-mjx", "numpy", "daqp", "quadprog", "clarabel", "mink",
-                "brax", "gymnasium", "optax"):
+    for pkg in (
+        "jax",
+        "jaxlib",
+        "qpax",
+        "mujoco",
+        "mujoco-mjx",
+        "numpy",
+        "daqp",
+        "quadprog",
+        "clarabel",
+        "mink",
+        "brax",
+        "gymnasium",
+        "optax",
+    ):
         try:
             versions[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
@@ -61,8 +75,12 @@ def time_python(fn, repeats: int = 5, min_time: float = 0.2, sync=None):
     """Median seconds per call of ``fn()`` (Python loops, CPU peers; or launches on a
     device, with ``sync()`` waiting for the device at the end of each repeat)."""
     sync = sync or (lambda: None)
-    fn(); sync()
-    t0 = time.perf_counter(); fn(); sync(); one = time.perf_counter() - t0
+    fn()
+    sync()
+    t0 = time.perf_counter()
+    fn()
+    sync()
+    one = time.perf_counter() - t0
     loops = max(1, int(min_time / max(one, 1e-9)))
     runs = []
     for _ in range(repeats):

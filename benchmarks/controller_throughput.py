@@ -15,14 +15,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.common import environment, save, time_jax  # noqa: E402
-
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from mujoco import mjx  # noqa: E402
 
 import qpjax  # noqa: E402
+from benchmarks.common import environment, save, time_jax  # noqa: E402
 from qpjax import constraints, models, tasks  # noqa: E402
 
 
@@ -41,7 +40,7 @@ def batch_inputs(model, controller, B, seed=0):
     q = model.key_qpos[0] + rng.uniform(-0.3, 0.3, size=(B, model.nq))
     params = jax.tree.map(lambda a: jnp.broadcast_to(a, (B,) + a.shape), controller.init_params())
     pos = np.array([0.45, 0.0, 0.45]) + rng.uniform(-0.1, 0.1, size=(B, 3))
-    params["reach"] = params["reach"]._replace(position=jnp.asarray(pos, jnp.float32))
+    params["reach"] = params["reach"]._replace(position_target=jnp.asarray(pos, jnp.float32))
     data = jax.vmap(lambda qq: controller.make_data(qq))(jnp.asarray(q, jnp.float32))
     return params, data
 
@@ -63,20 +62,33 @@ def main():
         status = np.asarray(solve(params, data).status)
         _, k_s = time_jax(kin, data, repeats=5)
         _, p_s = time_jax(step, data, repeats=5)
-        row = dict(batch=B, compile_s=c_s, solve_s=r_s, solves_per_s=B / r_s, us_per_solve=r_s / B * 1e6,
-                   kinematics_s=k_s, physics_step_s=p_s, controller_over_physics=r_s / p_s,
-                   solved_fraction=float(np.mean(status == 0)))
+        row = dict(
+            batch=B,
+            compile_s=c_s,
+            solve_s=r_s,
+            solves_per_s=B / r_s,
+            us_per_solve=r_s / B * 1e6,
+            kinematics_s=k_s,
+            physics_step_s=p_s,
+            controller_over_physics=r_s / p_s,
+            solved_fraction=float(np.mean(status == 0)),
+        )
         rows.append(row)
         print(row, flush=True)
     env = environment()
-    lines = [f"# 2-level Panda velocity controller ({env['device']}, {env['cpu_count']} CPU cores, "
-             f"jax {env['versions'].get('jax')}, float32, {args.iterations} iterations a level, {env['date']})", "",
-             "| batch | solves/s | µs/solve | compile s | MJX kinematics s | mjx.step s | controller/step | solved |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"# 2-level Panda velocity controller ({env['device']}, {env['cpu_count']} CPU cores, "
+        f"jax {env['versions'].get('jax')}, float32, {args.iterations} iterations a level, {env['date']})",
+        "",
+        "| batch | solves/s | µs/solve | compile s | MJX kinematics s | mjx.step s | controller/step | solved |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['batch']} | {r['solves_per_s']:.3g} | {r['us_per_solve']:.3g} | {r['compile_s']:.1f} | "
-                     f"{r['kinematics_s']:.3g} | {r['physics_step_s']:.3g} | {r['controller_over_physics']:.2f} | "
-                     f"{r['solved_fraction']:.3f} |")
+        lines.append(
+            f"| {r['batch']} | {r['solves_per_s']:.3g} | {r['us_per_solve']:.3g} | {r['compile_s']:.1f} | "
+            f"{r['kinematics_s']:.3g} | {r['physics_step_s']:.3g} | {r['controller_over_physics']:.2f} | "
+            f"{r['solved_fraction']:.3f} |"
+        )
     save("controller_throughput", {"environment": env, "results": rows}, "\n".join(lines) + "\n")
 
 

@@ -25,9 +25,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.common import environment, save, time_jax  # noqa: E402
-
 import jax  # noqa: E402
+
+from benchmarks.common import environment, save, time_jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
@@ -67,6 +67,7 @@ def make_solver(method):
     def run(levels, ineq, eq):
         sol = qpjax.solve_hierarchy(levels, ineq, eq, options=opts)
         return sol.x, sol.level_x, sol.status
+
     return jax.jit(jax.vmap(run))
 
 
@@ -102,8 +103,14 @@ def accuracy(method, dtype, seeds):
             strict.append(worst)
     med = lambda v: float(np.median(v)) if v else float("nan")
     mx = lambda v: float(np.max(v)) if v else float("nan")
-    return dict(problems=total, failed=bad, strictness_median=med(strict), strictness_max=mx(strict),
-                cost_error_median=med(cost_err), cost_error_max=mx(cost_err))
+    return dict(
+        problems=total,
+        failed=bad,
+        strictness_median=med(strict),
+        strictness_max=mx(strict),
+        cost_error_median=med(cost_err),
+        cost_error_max=mx(cost_err),
+    )
 
 
 def speed(method, dtype):
@@ -156,10 +163,15 @@ def main():
         rows[method] = r
         print(method, r, flush=True)
     env = environment()
-    lines = [f"# Freezing methods ({env['device']}, {env['cpu_count']} cores, {env['date']})", "",
-             f"{args.seeds} random hierarchies per structure x {len(STRUCTURES)} structures; "
-             "reference: float64 Clarabel with explicit equality freezing.", "",
-             "| metric | " + " | ".join(rows) + " |", "|---|" + "---|" * len(rows)]
+    lines = [
+        f"# Freezing methods ({env['device']}, {env['cpu_count']} cores, {env['date']})",
+        "",
+        f"{args.seeds} random hierarchies per structure x {len(STRUCTURES)} structures; "
+        "reference: float64 Clarabel with explicit equality freezing.",
+        "",
+        "| metric | " + " | ".join(rows) + " |",
+        "|---|" + "---|" * len(rows),
+    ]
     for key in rows["nullspace"]:
         vals = []
         for m in rows:

@@ -44,8 +44,9 @@ import multiprocessing as mp
 import time
 from collections import Counter
 
-import qpjax  # noqa: F401  (XLA flags before jax starts)
 import jax
+
+import qpjax  # noqa: F401  (XLA flags before jax starts)
 
 jax.config.update("jax_enable_x64", True)
 
@@ -54,6 +55,7 @@ import numpy as np  # noqa: E402
 
 from benchmarks.common import environment, markdown_table, save  # noqa: E402
 from qpjax.testing.fuzz import CLASSES, COST_TOL, STRUCTURES, VIOLATION_TOL, check, draw, terms  # noqa: E402
+
 
 def hierarchy_fuzz(problems, dtype, seed, pool, batch=512):
     rows, failures, counts = [], [], Counter()
@@ -69,7 +71,7 @@ def hierarchy_fuzz(problems, dtype, seed, pool, batch=512):
             built = [terms(a, dtype) for a in problems_np]
             stacked = jax.tree.map(lambda *a: np.stack(a), *built)
             sol = jax.block_until_ready(solve(*stacked))
-            x, ls, lx, st = (np.asarray(a) for a in (sol.x, sol.levels_solved, sol.level_x, sol.status))
+            x, ls, lx, st = (np.asarray(a) for a in (sol.x, sol.num_levels_solved, sol.level_x, sol.status))
             finite_fields = np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(lx), axis=(1, 2))
             counts["non_finite_output"] += int(np.sum(~finite_fields))
             results = pool.map(check, [(problems_np[i], dtype, x[i], ls[i], lx[i]) for i in range(B)], chunksize=16)
@@ -79,21 +81,39 @@ def hierarchy_fuzz(problems, dtype, seed, pool, batch=512):
                     counts[note] += 1
                 if f:
                     counts["false_claims"] += 1
-                    failures.append({"structure": s_idx, "class": str(cls[i]), "status": int(st[i]),
-                                     "levels_solved": int(ls[i]), "why": f, "seed": seed + 1000 * s_idx,
-                                     "index": done + i})
+                    failures.append(
+                        {
+                            "structure": s_idx,
+                            "class": str(cls[i]),
+                            "status": int(st[i]),
+                            "num_levels_solved": int(ls[i]),
+                            "why": f,
+                            "seed": seed + 1000 * s_idx,
+                            "index": done + i,
+                        }
+                    )
             done += B
-        print(f"  {np.dtype(dtype).name} structure {s_idx}: {done} problems, {counts['false_claims']} false claims "
-              f"so far", flush=True)
-    rows.append({"dtype": np.dtype(dtype).name, "problems": per * len(STRUCTURES),
-                 "non_finite": counts["non_finite_output"], "false_claims": counts["false_claims"],
-                 "stricter_reference": counts["stricter reference"]})
+        print(
+            f"  {np.dtype(dtype).name} structure {s_idx}: {done} problems, {counts['false_claims']} false claims "
+            f"so far",
+            flush=True,
+        )
+    rows.append(
+        {
+            "dtype": np.dtype(dtype).name,
+            "problems": per * len(STRUCTURES),
+            "non_finite": counts["non_finite_output"],
+            "false_claims": counts["false_claims"],
+            "stricter_reference": counts["stricter reference"],
+        }
+    )
     return rows, failures, counts
 
 
 def controller_fuzz(states, seed):
     """Panda velocity and torque controllers, the ROV: random and broken states."""
     from qpjax import constraints, models, tasks
+
     rng = np.random.default_rng(seed)
     out = []
     panda = models.panda()
@@ -106,14 +126,20 @@ def controller_fuzz(states, seed):
         if torque:
             ctrl.add_task("effort", tasks.JointForceTask(), priority=1, weight=1e-4)
         c = ctrl.build()
-        out.append((f"panda {'torque' if torque else 'velocity'}", c, ("q", "v", "t") if torque else ("q", "t"),
-                    ("reach", "position")))
+        out.append(
+            (
+                f"panda {'torque' if torque else 'velocity'}",
+                c,
+                ("q", "v", "t") if torque else ("q", "t"),
+                ("reach", "position_target"),
+            )
+        )
     rov = models.load("rov8")
     ctrl = qpjax.AUVController(rov, vehicle="hull", dt=0.02)
     ctrl.add_task("pose", tasks.BodyPoseTask("hull"), priority=0)
     ctrl.add_task("least", tasks.LeastThrustTask(), priority=1, weight=1e-3)
     ctrl.add_constraint("thrust", constraints.ThrustLimitConstraint())
-    out.append(("rov8", ctrl.build(), ("q", "v", "t"), ("pose", "position")))
+    out.append(("rov8", ctrl.build(), ("q", "v", "t"), ("pose", "position_target")))
     rows = []
     for name, c, reads, (task, field) in out:
         solve = jax.jit(jax.vmap(c.solve))
@@ -123,7 +149,9 @@ def controller_fuzz(states, seed):
             mjm = c.model
             q = np.tile(mjm.qpos0, (B, 1)) + rng.normal(size=(B, mjm.nq)) * 0.5
             v = rng.normal(size=(B, mjm.nv))
-            p = jax.tree.map(lambda a: np.broadcast_to(np.asarray(a), (B,) + a.shape).copy(), c.init_params(jnp.float32))
+            p = jax.tree.map(
+                lambda a: np.broadcast_to(np.asarray(a), (B,) + a.shape).copy(), c.init_params(jnp.float32)
+            )
             target = getattr(p[task], field)
             target += rng.normal(size=target.shape) * 0.3
             broken = rng.random(B) < 0.5
@@ -147,14 +175,21 @@ def controller_fuzz(states, seed):
                 nonfinite_in |= ~np.all(np.isfinite(given[key]), axis=1)
             false_ok += int(np.sum(nonfinite_in & (np.asarray(cmd.status) == qpjax.Status.SOLUTION_FOUND)))
             done += B
-        rows.append({"controller": name, "states": per, "non_finite_command": bad_fields,
-                     "solved_with_non_finite_state": false_ok})
+        rows.append(
+            {
+                "controller": name,
+                "states": per,
+                "non_finite_command": bad_fields,
+                "solved_with_non_finite_state": false_ok,
+            }
+        )
         print(" ", rows[-1], flush=True)
     return rows
 
 
 def env_fuzz(steps, seed):
     from envs import ArmReach, AUVStationKeeping
+
     rows = []
     for env in (AUVStationKeeping(), ArmReach()):
         B = 64
@@ -196,27 +231,54 @@ def main():
             counts.update({f"{np.dtype(dtype).name}:{k}": v for k, v in c.items()})
     ctrl_rows = controller_fuzz(args.states, args.seed)
     env_rows = env_fuzz(args.env_steps, args.seed)
-    payload = {"environment": environment(), "hierarchies": hier_rows, "controllers": ctrl_rows, "envs": env_rows,
-               "counts": dict(counts), "failures": failures[:200], "cost_tol": {"float32": COST_TOL[np.float32],
-               "float64": COST_TOL[np.float64]}, "violation_tol": {"float32": VIOLATION_TOL[np.float32],
-               "float64": VIOLATION_TOL[np.float64]}, "seconds": time.time() - t0}
-    lines = ["# Fuzz", "", f"{payload['environment']['device']}, {payload['environment']['date']}, "
-             f"{time.time() - t0:.0f} s. `benchmarks/fuzz.py`; tolerances: cost (lexicographic, relative) "
-             f"{COST_TOL[np.float32]:g} f32 / {COST_TOL[np.float64]:g} f64, row violation "
-             f"{VIOLATION_TOL[np.float32]:g} / {VIOLATION_TOL[np.float64]:g}.", "", "## Hierarchies", ""]
-    lines += markdown_table(hier_rows, [("dtype", "dtype", "s"), ("problems", "problems", "d"),
-                                        ("non-finite outputs", "non_finite", "d"),
-                                        ("false claims", "false_claims", "d"),
-                                        ("reference stricter, claim checked", "stricter_reference", "d")])
+    payload = {
+        "environment": environment(),
+        "hierarchies": hier_rows,
+        "controllers": ctrl_rows,
+        "envs": env_rows,
+        "counts": dict(counts),
+        "failures": failures[:200],
+        "cost_tol": {"float32": COST_TOL[np.float32], "float64": COST_TOL[np.float64]},
+        "violation_tol": {"float32": VIOLATION_TOL[np.float32], "float64": VIOLATION_TOL[np.float64]},
+        "seconds": time.time() - t0,
+    }
+    lines = [
+        "# Fuzz",
+        "",
+        f"{payload['environment']['device']}, {payload['environment']['date']}, "
+        f"{time.time() - t0:.0f} s. `benchmarks/fuzz.py`; tolerances: cost (lexicographic, relative) "
+        f"{COST_TOL[np.float32]:g} f32 / {COST_TOL[np.float64]:g} f64, row violation "
+        f"{VIOLATION_TOL[np.float32]:g} / {VIOLATION_TOL[np.float64]:g}.",
+        "",
+        "## Hierarchies",
+        "",
+    ]
+    lines += markdown_table(
+        hier_rows,
+        [
+            ("dtype", "dtype", "s"),
+            ("problems", "problems", "d"),
+            ("non-finite outputs", "non_finite", "d"),
+            ("false claims", "false_claims", "d"),
+            ("reference stricter, claim checked", "stricter_reference", "d"),
+        ],
+    )
     lines += ["", "Status by class (`dtype:class:status`: count)", ""]
     lines += [f"- {k}: {v}" for k, v in sorted(counts.items())]
     lines += ["", "## Controllers (half the states broken: NaN, ±inf or 1e12 in qpos, qvel or a target)", ""]
-    lines += markdown_table(ctrl_rows, [("controller", "controller", "s"), ("states", "states", "d"),
-                                        ("non-finite command", "non_finite_command", "d"),
-                                        ("SOLUTION_FOUND on a non-finite state", "solved_with_non_finite_state", "d")])
+    lines += markdown_table(
+        ctrl_rows,
+        [
+            ("controller", "controller", "s"),
+            ("states", "states", "d"),
+            ("non-finite command", "non_finite_command", "d"),
+            ("SOLUTION_FOUND on a non-finite state", "solved_with_non_finite_state", "d"),
+        ],
+    )
     lines += ["", "## Envs (20 % of action entries NaN)", ""]
-    lines += markdown_table(env_rows, [("env", "env", "s"), ("steps", "steps", "d"),
-                                       ("non-finite obs/reward/metrics", "non_finite", "d")])
+    lines += markdown_table(
+        env_rows, [("env", "env", "s"), ("steps", "steps", "d"), ("non-finite obs/reward/metrics", "non_finite", "d")]
+    )
     if failures:
         lines += ["", "## First false claims", ""] + [f"- {f}" for f in failures[:20]]
     table = "\n".join(lines) + "\n"

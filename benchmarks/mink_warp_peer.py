@@ -31,12 +31,11 @@ from pathlib import Path
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # leave GPU memory for Warp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.common import environment, markdown_table, save, time_python  # noqa: E402
-from benchmarks.peers import panda_controller, qpjax_rows, random_states  # noqa: E402
-
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from benchmarks.common import environment, markdown_table, save, time_python  # noqa: E402
+from benchmarks.peers import panda_controller, qpjax_rows, random_states  # noqa: E402
 from qpjax import models  # noqa: E402
 
 DT = 0.01
@@ -45,6 +44,7 @@ DT = 0.01
 def mink_warp_rows(batches, repeats=5, min_time=0.2, admm_iters=30):
     import mink_warp as mw
     import warp as wp
+
     wp.config.quiet = True
     wp.init()
     model = models.panda()
@@ -55,6 +55,7 @@ def mink_warp_rows(batches, repeats=5, min_time=0.2, admm_iters=30):
     # 3.17's enums a NumPy integer is never ``in`` that tuple, so every hinge is refused.
     # Compare as integers instead (the check's intent, unchanged).
     from mink_warp.limits import velocity_limit
+
     velocity_limit._SCALAR_JOINTS = tuple(int(j) for j in velocity_limit._SCALAR_JOINTS)
     rows = []
     for B in batches:
@@ -73,9 +74,16 @@ def mink_warp_rows(batches, repeats=5, min_time=0.2, admm_iters=30):
         first = time.perf_counter() - t0
         r = time_python(step, repeats=repeats, min_time=min_time, sync=wp.synchronize)
         v = solver.v.numpy()
-        row = dict(system=f"mink-warp ConstrainedSolver (1 level, ADMM {admm_iters})", batch=B,
-                   compile_s=max(first - r, 0.0), run_s=r, solves_per_s=B / r, us_per_solve=r / B * 1e6,
-                   finite_fraction=float(np.isfinite(v).all(axis=1).mean()), device=device)
+        row = dict(
+            system=f"mink-warp ConstrainedSolver (1 level, ADMM {admm_iters})",
+            batch=B,
+            compile_s=max(first - r, 0.0),
+            run_s=r,
+            solves_per_s=B / r,
+            us_per_solve=r / B * 1e6,
+            finite_fraction=float(np.isfinite(v).all(axis=1).mean()),
+            device=device,
+        )
         rows.append(row)
         print(row, flush=True)
     return rows
@@ -87,6 +95,7 @@ def main():
     ap.add_argument("--skip-qpjax", action="store_true")
     args = ap.parse_args()
     import jax
+
     gpu = jax.devices()[0].platform == "gpu"
     batches = args.batches or ([1, 1024, 16384, 65536] if gpu else [1, 64, 1024])
     rows = mink_warp_rows(batches)
@@ -97,14 +106,26 @@ def main():
     env = environment()
     try:
         from importlib import metadata
+
         env["versions"].update({p: metadata.version(p) for p in ("warp-lang", "mujoco-warp", "mink-warp")})
     except Exception:  # noqa: BLE001  (versions are informative only)
         pass
-    lines = [f"# mink-warp beside qpjax ({env['device']}, {env['date']})", "",
-             "Panda, TCP pose + posture, joint position and velocity limits, float32, dt = 0.01 s.", "",
-             *markdown_table(rows, [("system", "system", "s"), ("batch", "batch", "d"),
-                                    ("solves/s", "solves_per_s", ".3g"), ("µs/solve", "us_per_solve", ".3g"),
-                                    ("compile s", "compile_s", ".1f")])]
+    lines = [
+        f"# mink-warp beside qpjax ({env['device']}, {env['date']})",
+        "",
+        "Panda, TCP pose + posture, joint position and velocity limits, float32, dt = 0.01 s.",
+        "",
+        *markdown_table(
+            rows,
+            [
+                ("system", "system", "s"),
+                ("batch", "batch", "d"),
+                ("solves/s", "solves_per_s", ".3g"),
+                ("µs/solve", "us_per_solve", ".3g"),
+                ("compile s", "compile_s", ".1f"),
+            ],
+        ),
+    ]
     save("mink_warp", {"environment": env, "results": rows}, "\n".join(lines) + "\n")
 
 

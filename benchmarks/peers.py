@@ -40,12 +40,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from benchmarks.common import environment, save, time_jax, time_python  # noqa: E402
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -54,6 +51,7 @@ import numpy as np  # noqa: E402
 from mujoco import mjx  # noqa: E402
 
 import qpjax  # noqa: E402
+from benchmarks.common import environment, save, time_jax, time_python  # noqa: E402
 from qpjax import constraints, models, tasks  # noqa: E402
 
 DT = 0.01
@@ -64,8 +62,9 @@ def panda_controller(levels: str, backend: str = "ipm"):
     """A Panda velocity controller; ``levels`` in 1L, 2L, 3L, 2L-torque."""
     model = models.panda()
     torque = levels == "2L-torque"
-    ctrl = qpjax.KinematicTreeController(model, dt=DT, force_output=torque,
-                                         options=qpjax.SolverOptions(iterations=ITERATIONS, backend=backend))
+    ctrl = qpjax.KinematicTreeController(
+        model, dt=DT, force_output=torque, options=qpjax.SolverOptions(iterations=ITERATIONS, backend=backend)
+    )
     if levels == "3L":
         ctrl.add_task("reach", tasks.BodyPoseTask("tcp", position_priority=0, orientation_priority=1), priority=0)
         ctrl.add_task("posture", tasks.JointPositionTask(), priority=2, weight=0.1)
@@ -100,9 +99,12 @@ def random_states(model, B, seed=0):
 def batched_inputs(model, controller, B, dtype=jnp.float32):
     q, pos, quat = random_states(model, B)
     params = jax.tree.map(lambda a: jnp.broadcast_to(a, (B,) + a.shape), controller.init_params(dtype))
-    params["reach"] = params["reach"]._replace(position=jnp.asarray(pos, dtype), orientation=jnp.asarray(quat, dtype))
+    params["reach"] = params["reach"]._replace(
+        position_target=jnp.asarray(pos, dtype), orientation_target=jnp.asarray(quat, dtype)
+    )
     params["posture"] = params["posture"]._replace(
-        target=jnp.broadcast_to(jnp.asarray(model.key_qpos[0], dtype), (B, model.nq)))
+        target=jnp.broadcast_to(jnp.asarray(model.key_qpos[0], dtype), (B, model.nq))
+    )
     data = jax.vmap(controller.make_data)(jnp.asarray(q, dtype))
     return params, data
 
@@ -112,7 +114,7 @@ def qpjax_rows(name, model, controller, batches, grad=False):
 
     def scalar(params, data):
         cmd = jax.vmap(controller.solve)(params, data)
-        return jnp.sum(cmd.joint_velocity ** 2)
+        return jnp.sum(cmd.joint_velocity**2)
 
     fwd_bwd = jax.jit(jax.grad(scalar))
     rows = []
@@ -120,8 +122,15 @@ def qpjax_rows(name, model, controller, batches, grad=False):
         params, data = batched_inputs(model, controller, B)
         c_s, r_s = time_jax(solve, params, data, repeats=5)
         status = np.asarray(solve(params, data).status)
-        row = dict(system=name, batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s,
-                   us_per_solve=r_s / B * 1e6, solved_fraction=float(np.mean(status == 0)))
+        row = dict(
+            system=name,
+            batch=B,
+            compile_s=c_s,
+            run_s=r_s,
+            solves_per_s=B / r_s,
+            us_per_solve=r_s / B * 1e6,
+            solved_fraction=float(np.mean(status == 0)),
+        )
         if grad:
             gc_s, g_s = time_jax(fwd_bwd, params, data, repeats=5)
             row.update(grad_compile_s=gc_s, grad_run_s=g_s, fwd_bwd_over_fwd=g_s / r_s)
@@ -137,8 +146,9 @@ def data_only_rows(name, controller, fn, batches):
     for B in batches:
         _, data = batched_inputs(controller.model, controller, B)
         c_s, r_s = time_jax(f, data, repeats=5)
-        rows.append(dict(system=name, batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s,
-                         us_per_solve=r_s / B * 1e6))
+        rows.append(
+            dict(system=name, batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s, us_per_solve=r_s / B * 1e6)
+        )
         print(rows[-1], flush=True)
     return rows
 
@@ -149,7 +159,7 @@ def ipm_flops(n, m, levels, iterations):
     KKT matrix ``Q + Gᵀ diag(z/s) G`` (2 m n²), its Cholesky (n³/3), predictor
     and corrector solves (2 · (2 n² + 4 m n)) and the elementwise updates and
     line search (≈ 20 m)."""
-    return levels * iterations * (2 * m * n * n + n ** 3 / 3 + 2 * (2 * n * n + 4 * m * n) + 20 * m)
+    return levels * iterations * (2 * m * n * n + n**3 / 3 + 2 * (2 * n * n + 4 * m * n) + 20 * m)
 
 
 def floor(controller, B):
@@ -175,15 +185,23 @@ def floor(controller, B):
     a = jnp.ones((n, n), jnp.float32)
     mm = jax.jit(lambda x: jnp.matmul(x, x, precision="highest"))
     _, t_mm = time_jax(mm, a, repeats=5)
-    flop_rate = 2 * n ** 3 / t_mm
+    flop_rate = 2 * n**3 / t_mm
     big = jnp.ones((64 * 1024 * 1024,), jnp.float32)  # 256 MiB
     cp = jax.jit(lambda x: x * 2.0)
     _, t_cp = time_jax(cp, big, repeats=5)
     bandwidth = 2 * big.nbytes / t_cp
-    out = dict(batch=B, flops_per_solve=flops, ipm_flops_per_solve=ipm_flops(7, 28, 2, ITERATIONS),
-               xla_flops_outside_loops=xla_flops, xla_bytes_accessed_per_solve=float(cost.get("bytes accessed", 0)) / B,
-               bytes_per_solve=nbytes, matmul_flops_per_s=flop_rate, copy_bytes_per_s=bandwidth,
-               compute_floor_solves_per_s=flop_rate / flops, memory_floor_solves_per_s=bandwidth / nbytes)
+    out = dict(
+        batch=B,
+        flops_per_solve=flops,
+        ipm_flops_per_solve=ipm_flops(7, 28, 2, ITERATIONS),
+        xla_flops_outside_loops=xla_flops,
+        xla_bytes_accessed_per_solve=float(cost.get("bytes accessed", 0)) / B,
+        bytes_per_solve=nbytes,
+        matmul_flops_per_s=flop_rate,
+        copy_bytes_per_s=bandwidth,
+        compute_floor_solves_per_s=flop_rate / flops,
+        memory_floor_solves_per_s=bandwidth / nbytes,
+    )
     out["floor_solves_per_s"] = min(out["compute_floor_solves_per_s"], out["memory_floor_solves_per_s"])
     print(out, flush=True)
     return out
@@ -194,7 +212,9 @@ def qp_alone_rows(batches):
     alone (the floor of qpjax's overhead around qpax) and qpjax's own
     :mod:`qpjax.solver.ipm` alone (the same algorithm, unrolled)."""
     import qpax
+
     from qpjax.solver import ipm
+
     n, m = 7, 28
     rng = np.random.default_rng(0)
 
@@ -209,8 +229,8 @@ def qp_alone_rows(batches):
 
     solvers = {
         "qpax 1 QP": lambda Q, q, G, h: qpax.solve_qp(
-            Q, q, jnp.zeros((0, n), Q.dtype), jnp.zeros((0,), Q.dtype), G, h, solver_tol=0.0,
-            max_iter=ITERATIONS)[0],
+            Q, q, jnp.zeros((0, n), Q.dtype), jnp.zeros((0,), Q.dtype), G, h, solver_tol=0.0, max_iter=ITERATIONS
+        )[0],
         "qpjax.solver.ipm 1 QP": lambda Q, q, G, h: ipm.solve(Q, q, G, h, ITERATIONS).x,
     }
     rows = []
@@ -219,8 +239,9 @@ def qp_alone_rows(batches):
         for B in batches:
             args = tuple(problems(B))
             c_s, r_s = time_jax(solve, *args, repeats=5)
-            rows.append(dict(system=name, batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s,
-                             us_per_solve=r_s / B * 1e6))
+            rows.append(
+                dict(system=name, batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s, us_per_solve=r_s / B * 1e6)
+            )
             print(rows[-1], flush=True)
     return rows
 
@@ -229,6 +250,7 @@ def mink_row(model, count=200):
     """mink: one weighted level (FrameTask + PostureTask), configuration and velocity
     limits, DAQP; one environment at a time."""
     import mink
+
     q, pos, quat = random_states(model, count)
     cfg = mink.Configuration(model)
     frame = mink.FrameTask("tcp", "site", position_cost=1.0, orientation_cost=1.0)
@@ -247,8 +269,14 @@ def mink_row(model, count=200):
             out[i] = mink.solve_ik(cfg, [frame, posture], DT, solver="daqp", damping=1e-6, limits=limits)
 
     t = time_python(run, repeats=3)
-    row = dict(system="mink (1 level, CPU loop)", batch=1, problems=count, run_s=t / count,
-               solves_per_s=count / t, us_per_solve=t / count * 1e6)
+    row = dict(
+        system="mink (1 level, CPU loop)",
+        batch=1,
+        problems=count,
+        run_s=t / count,
+        solves_per_s=count / t,
+        us_per_solve=t / count * 1e6,
+    )
     print(row, flush=True)
     return row
 
@@ -256,6 +284,7 @@ def mink_row(model, count=200):
 def seed_loop_row(model, count=200):
     """The seed's way: C MuJoCo Jacobian, numpy, DAQP level by level (level 0 frozen by equalities)."""
     import daqp
+
     q, pos, quat = random_states(model, count)
     d = mujoco.MjData(model)
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tcp")
@@ -297,8 +326,15 @@ def seed_loop_row(model, count=200):
             ok[i] = e0 == 1 and e1 == 1
 
     t = time_python(run, repeats=3)
-    row = dict(system="seed loop (C MuJoCo + numpy + DAQP, 2 levels)", batch=1, problems=count, run_s=t / count,
-               solves_per_s=count / t, us_per_solve=t / count * 1e6, solved_fraction=float(ok.mean()))
+    row = dict(
+        system="seed loop (C MuJoCo + numpy + DAQP, 2 levels)",
+        batch=1,
+        problems=count,
+        run_s=t / count,
+        solves_per_s=count / t,
+        us_per_solve=t / count * 1e6,
+        solved_fraction=float(ok.mean()),
+    )
     print(row, flush=True)
     return row
 
@@ -315,8 +351,12 @@ def main():
     env = environment()
 
     def flush(fl=None):  # saved after every system: a run stopped at a time limit keeps what it measured
-        save("peers", {"environment": env, "iterations": ITERATIONS, "results": rows, "floor": fl},
-             table(rows, env, fl), quiet=fl is None)
+        save(
+            "peers",
+            {"environment": env, "iterations": ITERATIONS, "results": rows, "floor": fl},
+            table(rows, env, fl),
+            quiet=fl is None,
+        )
 
     model, c2 = panda_controller("2L")
     rows += qpjax_rows("qpjax-2L", model, c2, batches, grad=True)
@@ -327,14 +367,17 @@ def main():
     rows += data_only_rows("mjx.step", c2, lambda d: mjx.step(c2.mjx_model, d), batches)
     rows += qp_alone_rows(batches)
     flush()
-    from benchmarks.auv_throughput import batch_inputs as auv_inputs, rov_controller
+    from benchmarks.auv_throughput import batch_inputs as auv_inputs
+    from benchmarks.auv_throughput import rov_controller
+
     _, auv = rov_controller(ITERATIONS)
     solve = jax.jit(jax.vmap(auv.solve))
     for B in batches:
         params, data = auv_inputs(auv, B)
         c_s, r_s = time_jax(solve, params, data, repeats=5)
-        rows.append(dict(system="AUV-2L", batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s,
-                         us_per_solve=r_s / B * 1e6))
+        rows.append(
+            dict(system="AUV-2L", batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s, us_per_solve=r_s / B * 1e6)
+        )
         print(rows[-1], flush=True)
     flush()
     for levels in ("1L", "3L", "2L-torque"):
@@ -351,28 +394,39 @@ def main():
 
 
 def table(rows, env, fl):
-    lines = [f"# qpjax and its peers ({env['device']}, {env['cpu_count']} CPU cores, jax {env['versions'].get('jax')}, "
-             f"{env['date']})", "",
-             f"Panda velocity controller, dt = {DT} s, float32, {ITERATIONS} IPM iterations a level "
-             "(peers float64). µs per solve per environment; fwd+bwd/fwd for the 2-level controller.", "",
-             "| system | batch | solves/s | µs/solve | compile s | solved | fwd+bwd / fwd |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"# qpjax and its peers ({env['device']}, {env['cpu_count']} CPU cores, jax {env['versions'].get('jax')}, "
+        f"{env['date']})",
+        "",
+        f"Panda velocity controller, dt = {DT} s, float32, {ITERATIONS} IPM iterations a level "
+        "(peers float64). µs per solve per environment; fwd+bwd/fwd for the 2-level controller.",
+        "",
+        "| system | batch | solves/s | µs/solve | compile s | solved | fwd+bwd / fwd |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['system']} | {r['batch']} | {r['solves_per_s']:.3g} | {r['us_per_solve']:.3g} | "
-                     f"{r.get('compile_s', float('nan')):.1f} | {r.get('solved_fraction', float('nan')):.3f} | "
-                     f"{r.get('fwd_bwd_over_fwd', float('nan')):.2f} |")
+        lines.append(
+            f"| {r['system']} | {r['batch']} | {r['solves_per_s']:.3g} | {r['us_per_solve']:.3g} | "
+            f"{r.get('compile_s', float('nan')):.1f} | {r.get('solved_fraction', float('nan')):.3f} | "
+            f"{r.get('fwd_bwd_over_fwd', float('nan')):.2f} |"
+        )
     if fl is None:
         return "\n".join(lines).replace("nan", "–") + "\n"
     measured = max(r["solves_per_s"] for r in rows if r["system"] == "qpjax-2L" and r["batch"] == fl["batch"])
-    lines += ["", f"Floor of the 2-level solve at batch {fl['batch']} (`peers.floor`: interior-point FLOPs counted, "
-              "the rest by XLA; least memory traffic = inputs + outputs; rates measured here: f32 matmul at full "
-              "precision, a 256 MiB elementwise copy):", "",
-              f"- {fl['flops_per_solve']:.3g} FLOP ({fl['ipm_flops_per_solve']:.3g} in the interior point) and "
-              f"{fl['bytes_per_solve']:.3g} bytes in and out per solve; XLA's compiled batch moves "
-              f"{fl['xla_bytes_accessed_per_solve']:.3g} bytes per solve counting each loop body once",
-              f"- {fl['matmul_flops_per_s']:.3g} FLOP/s, {fl['copy_bytes_per_s']:.3g} B/s → compute floor "
-              f"{fl['compute_floor_solves_per_s']:.3g} solves/s, memory floor {fl['memory_floor_solves_per_s']:.3g} "
-              "solves/s",
-              f"- measured {measured:.3g} solves/s = {measured / fl['floor_solves_per_s']:.1%} of the floor"]
+    lines += [
+        "",
+        f"Floor of the 2-level solve at batch {fl['batch']} (`peers.floor`: interior-point FLOPs counted, "
+        "the rest by XLA; least memory traffic = inputs + outputs; rates measured here: f32 matmul at full "
+        "precision, a 256 MiB elementwise copy):",
+        "",
+        f"- {fl['flops_per_solve']:.3g} FLOP ({fl['ipm_flops_per_solve']:.3g} in the interior point) and "
+        f"{fl['bytes_per_solve']:.3g} bytes in and out per solve; XLA's compiled batch moves "
+        f"{fl['xla_bytes_accessed_per_solve']:.3g} bytes per solve counting each loop body once",
+        f"- {fl['matmul_flops_per_s']:.3g} FLOP/s, {fl['copy_bytes_per_s']:.3g} B/s → compute floor "
+        f"{fl['compute_floor_solves_per_s']:.3g} solves/s, memory floor {fl['memory_floor_solves_per_s']:.3g} "
+        "solves/s",
+        f"- measured {measured:.3g} solves/s = {measured / fl['floor_solves_per_s']:.1%} of the floor",
+    ]
     return "\n".join(lines).replace("nan", "–") + "\n"
 
 

@@ -29,12 +29,19 @@ def plot(path: Path):
         if "problems" in rs[0]:  # a one-at-a-time loop
             ax.axhline(rs[0]["solves_per_s"], ls="--", lw=1.2, label=name, color=color)
         else:
-            ax.plot([r["batch"] for r in rs], [r["solves_per_s"] for r in rs], marker="o", ms=3, label=name,
-                    color=color)
+            ax.plot(
+                [r["batch"] for r in rs], [r["solves_per_s"] for r in rs], marker="o", ms=3, label=name, color=color
+            )
     fl = payload.get("floor")
     if fl:
-        ax.scatter([fl["batch"]], [fl["floor_solves_per_s"]], marker="*", s=80, color="k",
-                   label="floor of qpjax-2L (FLOP/byte counts)")
+        ax.scatter(
+            [fl["batch"]],
+            [fl["floor_solves_per_s"]],
+            marker="*",
+            s=80,
+            color="k",
+            label="floor of qpjax-2L (FLOP/byte counts)",
+        )
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("batch (environments)")

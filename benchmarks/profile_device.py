@@ -30,19 +30,22 @@ from benchmarks.peers import batched_inputs, panda_controller
 
 def device_events(trace_dir: str):
     """``[(name, duration_us)]`` of the complete events on the device's streams."""
-    paths = glob.glob(f"{trace_dir}/**/*.trace.json.gz", recursive=True) + \
-        glob.glob(f"{trace_dir}/**/perfetto_trace.json.gz", recursive=True)
+    paths = glob.glob(f"{trace_dir}/**/*.trace.json.gz", recursive=True) + glob.glob(
+        f"{trace_dir}/**/perfetto_trace.json.gz", recursive=True
+    )
     if not paths:
         raise RuntimeError(f"no trace written under {trace_dir}")
     with gzip.open(paths[0]) as f:
         trace = json.load(f)
     events = trace["traceEvents"] if isinstance(trace, dict) else trace
-    names = {e["pid"]: e["args"].get("name", "") for e in events
-             if e.get("ph") == "M" and e.get("name") == "process_name"}
+    names = {
+        e["pid"]: e["args"].get("name", "") for e in events if e.get("ph") == "M" and e.get("name") == "process_name"
+    }
     gpu = {pid for pid, n in names.items() if "gpu" in n.lower() or "/device:" in n.lower()}
     pids = gpu or {pid for pid, n in names.items() if "cpu" in n.lower() or "host" in n.lower()}
-    return [(e.get("name", "?"), float(e.get("dur", 0.0))) for e in events
-            if e.get("ph") == "X" and e.get("pid") in pids]
+    return [
+        (e.get("name", "?"), float(e.get("dur", 0.0))) for e in events if e.get("ph") == "X" and e.get("pid") in pids
+    ]
 
 
 def profile(levels: str, batch: int, calls: int):
@@ -61,11 +64,24 @@ def profile(levels: str, batch: int, calls: int):
         per_name[name][1] += dur
     total = sum(v[1] for v in per_name.values())
     top = sorted(per_name.items(), key=lambda kv: -kv[1][1])[:25]
-    row = {"controller": levels, "batch": batch, "calls": calls, "kernels_per_call": len(events) / calls,
-           "distinct_kernels": len(per_name), "device_us_per_call": total / calls,
-           "device_ns_per_solve": 1e3 * total / calls / batch,
-           "top": [{"name": n[:120], "count_per_call": v[0] / calls, "us_per_call": v[1] / calls,
-                    "share": v[1] / total if total else 0.0} for n, v in top]}
+    row = {
+        "controller": levels,
+        "batch": batch,
+        "calls": calls,
+        "kernels_per_call": len(events) / calls,
+        "distinct_kernels": len(per_name),
+        "device_us_per_call": total / calls,
+        "device_ns_per_solve": 1e3 * total / calls / batch,
+        "top": [
+            {
+                "name": n[:120],
+                "count_per_call": v[0] / calls,
+                "us_per_call": v[1] / calls,
+                "share": v[1] / total if total else 0.0,
+            }
+            for n, v in top
+        ],
+    }
     print({k: v for k, v in row.items() if k != "top"}, flush=True)
     return row
 
@@ -78,20 +94,38 @@ def main():
     args = ap.parse_args()
     env = environment()
     rows = []
-    lines = ["# Kernel profile", "", f"{env['device']}, {env['date']}; `benchmarks/profile_device.py`, "
-             f"batch {args.batch}, float32, 20 IPM iterations a level, {args.calls} calls traced.", ""]
+    lines = [
+        "# Kernel profile",
+        "",
+        f"{env['device']}, {env['date']}; `benchmarks/profile_device.py`, "
+        f"batch {args.batch}, float32, 20 IPM iterations a level, {args.calls} calls traced.",
+        "",
+    ]
     for levels in args.levels:
         rows.append(profile(levels, args.batch, args.calls))
         save("profile", {"environment": env, "rows": rows}, "\n".join(lines) + "\n", quiet=True)
-    lines += markdown_table(rows, [("controller", "controller", "s"), ("batch", "batch", "d"),
-                                   ("kernels per call", "kernels_per_call", ".0f"),
-                                   ("distinct kernels", "distinct_kernels", "d"),
-                                   ("device µs per call", "device_us_per_call", ".1f"),
-                                   ("device ns per solve", "device_ns_per_solve", ".1f")])
+    lines += markdown_table(
+        rows,
+        [
+            ("controller", "controller", "s"),
+            ("batch", "batch", "d"),
+            ("kernels per call", "kernels_per_call", ".0f"),
+            ("distinct kernels", "distinct_kernels", "d"),
+            ("device µs per call", "device_us_per_call", ".1f"),
+            ("device ns per solve", "device_ns_per_solve", ".1f"),
+        ],
+    )
     for r in rows:
         lines += ["", f"## {r['controller']}: the kernels with most device time", ""]
-        lines += markdown_table(r["top"], [("kernel", "name", "s"), ("per call", "count_per_call", ".1f"),
-                                           ("µs per call", "us_per_call", ".1f"), ("share", "share", ".3f")])
+        lines += markdown_table(
+            r["top"],
+            [
+                ("kernel", "name", "s"),
+                ("per call", "count_per_call", ".1f"),
+                ("µs per call", "us_per_call", ".1f"),
+                ("share", "share", ".3f"),
+            ],
+        )
     save("profile", {"environment": env, "rows": rows}, "\n".join(lines) + "\n")
 
 

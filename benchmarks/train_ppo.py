@@ -23,7 +23,7 @@ import numpy as np
 from benchmarks.common import RESULTS, environment
 from envs import training
 
-# name -> (registered core, keyword arguments of envs.make_core)
+# name -> (registered core, keyword arguments of envs.make_core[, PPO overrides])
 VARIANTS = {
     "auv-raw": ("AUVStationKeeping", {}),
     "auv-wrench": ("AUVStationKeepingWrench", {}),
@@ -32,17 +32,24 @@ VARIANTS = {
     "auv-twist-fast": ("AUVStationKeepingTwist", {"layer_kwargs": {"time_constant": 0.1}}),
     # a larger twist per unit action (1.5 m/s, 1.5 rad/s; default 0.5)
     "auv-twist-wide": ("AUVStationKeepingTwist", {"layer_kwargs": {"max_linear": 1.5, "max_angular": 1.5}}),
+    # the tracking time constant of auv-twist-fast and PPO's learning rate 1e-3 (default 3e-4)
+    "auv-twist-fast-lr": ("AUVStationKeepingTwist", {"layer_kwargs": {"time_constant": 0.1}}, {"learning_rate": 1e-3}),
+    "auv-raw-lr": ("AUVStationKeeping", {}, {"learning_rate": 1e-3}),
     "arm-raw": ("ArmReach", {}),
     "arm-twist": ("ArmReachTwist", {}),
 }
 # episode lengths (s): long enough to reach the farthest target at the action layer's speed limits
-EPISODE_SECONDS = {"tiny": {"arm": 0.2, "auv": 0.2}, "small": {"arm": 2.0, "auv": 5.0},
-                   "full": {"arm": 2.0, "auv": 5.0}}
+EPISODE_SECONDS = {
+    "tiny": {"arm": 0.2, "auv": 0.2},
+    "small": {"arm": 2.0, "auv": 5.0},
+    "full": {"arm": 2.0, "auv": 5.0},
+}
 
 
-def variant_kwargs(name: str, config: str) -> tuple[str, dict]:
-    env_name, kwargs = VARIANTS[name]
-    return env_name, dict(kwargs, episode_seconds=EPISODE_SECONDS[config][name.split("-")[0]])
+def variant_kwargs(name: str, config: str) -> tuple[str, dict, dict]:
+    """``(registered core, env keyword arguments, PPO overrides)`` of a variant."""
+    env_name, kwargs, *ppo = VARIANTS[name]
+    return env_name, dict(kwargs, episode_seconds=EPISODE_SECONDS[config][name.split("-")[0]]), (ppo or [{}])[0]
 
 
 def summarize(runs: list[dict]) -> dict:
@@ -57,12 +64,18 @@ def summarize(runs: list[dict]) -> dict:
         steps = [r["steps_to_90"] if r["steps_to_90"] is not None else budget for r in rs]
         wall = [r["wall_s_to_90"] if r["wall_s_to_90"] is not None else r["wall_s"] for r in rs]
         final = [r["final_success"] for r in rs]
-        out[label] = {"seeds": [r["seed"] for r in rs], "finished": all(r["finished"] for r in rs),
-                      "final_success_mean": float(np.mean(final)), "final_success_min": float(np.min(final)),
-                      "final_success_max": float(np.max(final)),
-                      "steps_to_90_mean": float(np.mean(steps)), "steps_to_90_min": int(np.min(steps)),
-                      "steps_to_90_max": int(np.max(steps)), "wall_s_to_90_mean": float(np.mean(wall)),
-                      "not_reached": sum(r["steps_to_90"] is None for r in rs)}
+        out[label] = {
+            "seeds": [r["seed"] for r in rs],
+            "finished": all(r["finished"] for r in rs),
+            "final_success_mean": float(np.mean(final)),
+            "final_success_min": float(np.min(final)),
+            "final_success_max": float(np.max(final)),
+            "steps_to_90_mean": float(np.mean(steps)),
+            "steps_to_90_min": int(np.min(steps)),
+            "steps_to_90_max": int(np.max(steps)),
+            "wall_s_to_90_mean": float(np.mean(wall)),
+            "not_reached": sum(r["steps_to_90"] is None for r in rs),
+        }
     return out
 
 
@@ -70,8 +83,10 @@ def plot(runs: list[dict], path: Path, title: str) -> None:
     """Success vs env steps and vs wall time: one line per variant (mean over seeds on the
     common evaluation steps), the band from the worst to the best seed."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
     for i, label in enumerate(dict.fromkeys(r["label"] for r in runs)):
         rs = [r for r in runs if r["label"] == label and r["curve"]]
@@ -125,14 +140,26 @@ def main(argv=None) -> int:
         for v in args.variants:
             if (v, seed) in done:
                 continue
-            env_name, kwargs = variant_kwargs(v, args.config)
-            records.append(training.train(env_name, args.config, seed, env_kwargs=kwargs,
-                                          timesteps=args.timesteps, label=v, on_eval=write))
+            env_name, kwargs, ppo_kwargs = variant_kwargs(v, args.config)
+            records.append(
+                training.train(
+                    env_name,
+                    args.config,
+                    seed,
+                    env_kwargs=kwargs,
+                    timesteps=args.timesteps,
+                    ppo_kwargs=ppo_kwargs,
+                    label=v,
+                    on_eval=write,
+                )
+            )
             write()
     for label, s in summarize(records).items():
-        print(f"{label:>16}: final success {s['final_success_mean']:.2f} [{s['final_success_min']:.2f}, "
-              f"{s['final_success_max']:.2f}], steps to 90 % {s['steps_to_90_mean']:,.0f} "
-              f"({s['not_reached']} of {len(s['seeds'])} seeds not reached)")
+        print(
+            f"{label:>16}: final success {s['final_success_mean']:.2f} [{s['final_success_min']:.2f}, "
+            f"{s['final_success_max']:.2f}], steps to 90 % {s['steps_to_90_mean']:,.0f} "
+            f"({s['not_reached']} of {len(s['seeds'])} seeds not reached)"
+        )
     return 0
 
 

@@ -23,18 +23,30 @@ Importing this package registers the Gymnasium ids::
 a :class:`GymVectorEnv` on the device.
 """
 
-import qpjax  # noqa: F401  (XLA flags and MUJOCO_GL before jax and mujoco start)
-
 import gymnasium  # noqa: E402
 
+import qpjax  # noqa: F401  (XLA flags and MUJOCO_GL before jax and mujoco start)
 from envs.action_layer import ArmTwistLayer, AUVVelocityLayer, TaskSpaceEnv  # noqa: E402
 from envs.arm_reach import ArmReach  # noqa: E402
 from envs.auv_station_keeping import AUVStationKeeping  # noqa: E402
 from envs.gym import GymEnv, GymVectorEnv, TaskSpaceAction, TaskSpaceVectorAction  # noqa: E402
 from envs.state import State  # noqa: E402
+from qpjax.errors import ConfigurationError
 
-__all__ = ["ArmReach", "AUVStationKeeping", "ArmTwistLayer", "AUVVelocityLayer", "TaskSpaceEnv", "GymEnv",
-           "GymVectorEnv", "TaskSpaceAction", "TaskSpaceVectorAction", "State", "make_core", "IDS"]
+__all__ = [
+    "ArmReach",
+    "AUVStationKeeping",
+    "ArmTwistLayer",
+    "AUVVelocityLayer",
+    "TaskSpaceEnv",
+    "GymEnv",
+    "GymVectorEnv",
+    "TaskSpaceAction",
+    "TaskSpaceVectorAction",
+    "State",
+    "make_core",
+    "IDS",
+]
 
 
 def _arm(**kw):
@@ -71,23 +83,29 @@ def make_core(name: str, **kwargs):
     """The pure JAX core of a registered env, by name (``"ArmReachTwist"``) or id."""
     key = name.removeprefix("qpjax/").removesuffix("-v0")
     if key not in CORES:
-        raise ValueError(f"unknown env {name!r}; registered: {', '.join(IDS)}")
+        raise ConfigurationError(f"unknown env {name!r}; registered: {', '.join(IDS)}")
     return CORES[key](**kwargs)
 
 
 def _make(name):
     def make(render_mode=None, **kwargs):
         return GymEnv(make_core(name, **kwargs), render_mode=render_mode)
+
     return make
 
 
 def _make_vec(name):
     def make_vec(num_envs=1, mesh="auto", **kwargs):
         return GymVectorEnv(make_core(name, **kwargs), num_envs, mesh)
+
     return make_vec
 
 
 for _name in CORES:
     if f"qpjax/{_name}-v0" not in gymnasium.registry:
-        gymnasium.register(id=f"qpjax/{_name}-v0", entry_point=_make(_name), vector_entry_point=_make_vec(_name),
-                           disable_env_checker=False)
+        gymnasium.register(
+            id=f"qpjax/{_name}-v0",
+            entry_point=_make(_name),
+            vector_entry_point=_make_vec(_name),
+            disable_env_checker=False,
+        )

@@ -35,6 +35,7 @@ from envs.arm_reach import ArmReach
 from envs.auv_station_keeping import AUVStationKeeping
 from envs.state import State
 from qpjax import constraints, tasks
+from qpjax.errors import ConfigurationError
 
 
 class ArmTwistLayer:
@@ -48,11 +49,21 @@ class ArmTwistLayer:
         iterations: interior-point iterations per level.
     """
 
-    def __init__(self, env: ArmReach, max_linear: float = 0.5, max_angular: float = 1.5,
-                 log_weights: tuple[str, ...] = (), iterations: int = 20):
-        ctrl = qpjax.KinematicTreeController(env.model, dt=env.control_dt, force_output=True,
-                                             include_bias_force_in_command=True,
-                                             options=qpjax.SolverOptions(iterations=iterations))
+    def __init__(
+        self,
+        env: ArmReach,
+        max_linear: float = 0.5,
+        max_angular: float = 1.5,
+        log_weights: tuple[str, ...] = (),
+        iterations: int = 20,
+    ):
+        ctrl = qpjax.KinematicTreeController(
+            env.model,
+            dt=env.control_dt,
+            force_output=True,
+            include_bias_force_in_command=True,
+            options=qpjax.SolverOptions(iterations=iterations),
+        )
         ctrl.add_task("twist", tasks.BodyVelocityTask("tcp"), priority=0)
         ctrl.add_task("posture", tasks.JointPositionTask(), priority=1, weight=0.1)
         ctrl.add_task("damping", tasks.JointVelocityTask(), priority=1, weight=0.01)
@@ -62,7 +73,9 @@ class ArmTwistLayer:
         self.controller = ctrl.build()
         unknown = [n for n in log_weights if n not in ("posture", "damping")]
         if unknown:
-            raise ValueError(f"log_weights: unknown tasks {unknown}; the layer's level-1 tasks are posture, damping")
+            raise ConfigurationError(
+                f"log_weights: unknown tasks {unknown}; the layer's level-1 tasks are posture, damping"
+            )
         self.log_weights = tuple(log_weights)
         self.scale = np.array([max_linear] * 3 + [max_angular] * 3)
         params = self.controller.init_params()
@@ -97,29 +110,44 @@ class AUVVelocityLayer:
 
     AXES = np.array([0, 1, 2, 5])  # surge, sway, heave, yaw
 
-    def __init__(self, env: AUVStationKeeping, mode: str = "velocity", max_linear: float = 0.5,
-                 max_angular: float = 0.5, max_force: float = 40.0, max_torque: float = 10.0,
-                 time_constant: float = 0.5, iterations: int = 20):
+    def __init__(
+        self,
+        env: AUVStationKeeping,
+        mode: str = "velocity",
+        max_linear: float = 0.5,
+        max_angular: float = 0.5,
+        max_force: float = 40.0,
+        max_torque: float = 10.0,
+        time_constant: float = 0.5,
+        iterations: int = 20,
+    ):
         if mode not in ("velocity", "wrench"):
-            raise ValueError(f"mode must be 'velocity' or 'wrench', got {mode!r}")
-        ctrl = qpjax.AUVController(env.model, vehicle="hull", dt=env.control_dt,
-                                   options=qpjax.SolverOptions(iterations=iterations))
+            raise ConfigurationError(f"mode must be 'velocity' or 'wrench', got {mode!r}")
+        ctrl = qpjax.AUVController(
+            env.model, vehicle="hull", dt=env.control_dt, options=qpjax.SolverOptions(iterations=iterations)
+        )
         ctrl.add_task("level", tasks.BodyPoseTask("hull"), priority=0)
-        task = (tasks.BodyVelocityTask("hull", reference="hull") if mode == "velocity"
-                else tasks.BodyForceTask("hull", reference="hull"))
+        task = (
+            tasks.BodyVelocityTask("hull", reference="hull")
+            if mode == "velocity"
+            else tasks.BodyForceTask("hull", reference="hull")
+        )
         ctrl.add_task("motion", task, priority=1)
         ctrl.add_task("least", tasks.LeastThrustTask(), priority=2, weight=1e-3)
         ctrl.add_constraint("limits", constraints.ThrustLimitConstraint())
         self.controller = ctrl.build()
         self.mode = mode
-        self.scale = (np.array([max_linear] * 3 + [max_angular]) if mode == "velocity"
-                      else np.array([max_force] * 3 + [max_torque]))
+        self.scale = (
+            np.array([max_linear] * 3 + [max_angular])
+            if mode == "velocity"
+            else np.array([max_force] * 3 + [max_torque])
+        )
         p = self.controller.init_params()
         p["level"] = p["level"]._replace(selection=np.array([0, 0, 0, 1, 1, 0.0]))
         p["motion"] = p["motion"]._replace(selection=np.array([1, 1, 1, 0, 0, 1.0]))
         if mode == "velocity":  # the task's default gain 2 M tracks a twist with a 0.5 s time constant
             if not time_constant > 0:
-                raise ValueError(f"time_constant must be > 0 s, got {time_constant}")
+                raise ConfigurationError(f"time_constant must be > 0 s, got {time_constant}")
             p["motion"] = p["motion"]._replace(gain=p["motion"].gain * (0.5 / time_constant))
         self.params = p
         self.body = env.body
@@ -136,7 +164,7 @@ class AUVVelocityLayer:
         heading = jnp.stack([jnp.cos(yaw / 2), 0.0 * yaw, 0.0 * yaw, jnp.sin(yaw / 2)])
         target = jnp.zeros(6, R.dtype).at[self.AXES].set(jnp.clip(action, -1.0, 1.0) * self.scale)
         p = dict(self.params)
-        p["level"] = p["level"]._replace(position=data.xpos[self.body], orientation=heading)
+        p["level"] = p["level"]._replace(position_target=data.xpos[self.body], orientation_target=heading)
         p["motion"] = p["motion"]._replace(target=target)
         cmd = self.controller.solve(p, data)
         return cmd.joint_force, cmd
@@ -188,5 +216,6 @@ class TaskSpaceEnv:
         command, cmd = self.layer.command(state, action)
         s = self._apply(state, command)
         solved = (cmd.status == qpjax.Status.SOLUTION_FOUND).astype(s.reward.dtype)
-        return s.replace(metrics=dict(s.metrics, qp_solved=solved),
-                         info=dict(s.info, qp_status=cmd.status.astype(jnp.int32)))
+        return s.replace(
+            metrics=dict(s.metrics, qp_solved=solved), info=dict(s.info, qp_status=cmd.status.astype(jnp.int32))
+        )

@@ -83,12 +83,19 @@ class ArmReach:
         p_target, R_target = self.tcp_pose(target)
         q0 = self._clip_q(self.q_home + jax.random.uniform(k_start, (7,), dtype, -0.1, 0.1))
         data = mjx.forward(self.mjx_model, mjx.make_data(self.mjx_model).replace(qpos=q0))
-        info = {"target_position": p_target, "target_orientation": rotation.matrix_to_quaternion(R_target),
-                "t": jnp.zeros((), jnp.int32)}
+        info = {
+            "target_position": p_target,
+            "target_orientation": rotation.matrix_to_quaternion(R_target),
+            "t": jnp.zeros((), jnp.int32),
+        }
         obs, e_p, e_r = self._observe(data, info)
         zero = jnp.zeros((), dtype)
-        metrics = {"position_error": jnp.linalg.norm(e_p), "orientation_error": jnp.linalg.norm(e_r),
-                   "success": zero, "success_now": zero}
+        metrics = {
+            "position_error": jnp.linalg.norm(e_p),
+            "orientation_error": jnp.linalg.norm(e_r),
+            "success": zero,
+            "success_now": zero,
+        }
         return State(data, obs, zero, zero, metrics, info)
 
     def step(self, state: State, action: jax.Array) -> State:
@@ -121,4 +128,3 @@ class ArmReach:
     def _clip_q(self, q):
         margin = 0.05
         return jnp.clip(q, self.q_low + margin, self.q_high - margin)
-

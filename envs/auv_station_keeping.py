@@ -5,7 +5,8 @@ Pure JAX core in brax / MuJoCo Playground form, like :mod:`envs.arm_reach`.
 * **Action** ``a ∈ [-1, 1]⁸``: thrusts ``f = 50 a`` N (clamped by MuJoCo to each
   thruster's range, −40 … 50 N), held for ``control_dt`` = 20 ms (2 physics steps).
 * **Target**: a pose ``U(-r, r)`` m from the start in each axis (``target_range``
-  r = 0.5 m), yaw ``U(-ψ, ψ)`` (``yaw_range`` ψ = π/4), level (zero roll and pitch). **Current**: a horizontal water velocity of
+  r = 0.5 m), yaw ``U(-ψ, ψ)`` (``yaw_range`` ψ = π/4), level (zero roll and
+  pitch). **Current**: a horizontal water velocity of
   ``U(0, max_current)`` m/s in a random direction, constant over the episode
   (MuJoCo's medium velocity ``opt.wind``, which the inertia-box drag sees).
 * **Observation** (24): position error and orientation error ``log(R* Rᵀ)`` in the
@@ -48,8 +49,14 @@ class AUVStationKeeping:
 
     backend = "mjx"
 
-    def __init__(self, control_dt: float = 0.02, episode_seconds: float = 5.0, max_current: float = 0.3,
-                 target_range: float = 0.5, yaw_range: float = float(np.pi / 4)):
+    def __init__(
+        self,
+        control_dt: float = 0.02,
+        episode_seconds: float = 5.0,
+        max_current: float = 0.3,
+        target_range: float = 0.5,
+        yaw_range: float = float(np.pi / 4),
+    ):
         self.model = models.load("rov8")
         self.mjx_model = mjx.put_model(self.model)
         self.n_substeps, self.episode_steps = control_steps(self.model, control_dt, episode_seconds)
@@ -84,12 +91,20 @@ class AUVStationKeeping:
         heading = jax.random.uniform(k_dir, (), dtype, -jnp.pi, jnp.pi)
         current = speed * jnp.stack([jnp.cos(heading), jnp.sin(heading), 0.0 * heading])
         data = mjx.forward(self.physics_model(current), mjx.make_data(self.mjx_model))
-        info = {"target_position": position, "target_orientation": quat, "current": current,
-                "t": jnp.zeros((), jnp.int32)}
+        info = {
+            "target_position": position,
+            "target_orientation": quat,
+            "current": current,
+            "t": jnp.zeros((), jnp.int32),
+        }
         zero = jnp.zeros((), dtype)
         obs, e_p, e_r = self._observe(data, info, jnp.zeros(self.model.nu, dtype))
-        metrics = {"position_error": jnp.linalg.norm(e_p), "orientation_error": jnp.linalg.norm(e_r),
-                   "success": zero, "success_now": zero}
+        metrics = {
+            "position_error": jnp.linalg.norm(e_p),
+            "orientation_error": jnp.linalg.norm(e_r),
+            "success": zero,
+            "success_now": zero,
+        }
         return State(data, obs, zero, zero, metrics, info)
 
     def step(self, state: State, action: jax.Array) -> State:
@@ -104,8 +119,9 @@ class AUVStationKeeping:
         obs, e_p, e_r = self._observe(data, info, thrust)
         ep, er = jnp.linalg.norm(e_p), jnp.linalg.norm(e_r)
         success = ((ep < SUCCESS_POSITION) & (er < SUCCESS_ORIENTATION)).astype(ep.dtype)
-        reward = (-ep - 0.5 * er - 0.05 * jnp.linalg.norm(data.qvel)
-                  - 1e-3 * jnp.sum((thrust / THRUST_SCALE) ** 2) + success)
+        reward = (
+            -ep - 0.5 * er - 0.05 * jnp.linalg.norm(data.qvel) - 1e-3 * jnp.sum((thrust / THRUST_SCALE) ** 2) + success
+        )
         return finish_step(state, data, info, obs, reward, ep, er, success, self.episode_steps)
 
     def pose(self, data: mjx.Data):
@@ -124,6 +140,5 @@ class AUVStationKeeping:
         # free joint: qvel = [world linear velocity; body angular velocity]
         v_body, w_body = R.T @ data.qvel[:3], data.qvel[3:6]
         remaining = 1.0 - info["t"].astype(p.dtype) / self.episode_steps
-        obs = jnp.concatenate([e_p, e_r, gravity, v_body, w_body, thrust / THRUST_SCALE,
-                               remaining[None]])
+        obs = jnp.concatenate([e_p, e_r, gravity, v_body, w_body, thrust / THRUST_SCALE, remaining[None]])
         return obs, e_p, e_r

@@ -21,12 +21,15 @@ import jax
 import jax.numpy as jnp
 from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 
+from qpjax.errors import ConfigurationError
+
 BRAX_KEYS = ("steps", "truncation", "episode_done", "episode_metrics")
 
 
 def _device_put_replicated(x, devices):
     """``x`` stacked once per device along a new leading axis, sharded over ``devices``."""
     import numpy as np
+
     mesh = jax.sharding.Mesh(np.array(devices), ("devices",))
     sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("devices"))
     return jax.tree.map(lambda a: jax.device_put(jnp.stack([jnp.asarray(a)] * len(devices)), sharding), x)
@@ -74,16 +77,24 @@ class AutoReset:
         def pick(new, old):
             return jnp.where(done.reshape(done.shape + (1,) * (old.ndim - done.ndim)), new, old)
 
-        info = {k: (v if k in BRAX_KEYS else jax.tree.map(pick, fresh.info[k], v)) for k, v in state.info.items()
-                if k != "reset_key"}
+        info = {
+            k: (v if k in BRAX_KEYS else jax.tree.map(pick, fresh.info[k], v))
+            for k, v in state.info.items()
+            if k != "reset_key"
+        }
         info["reset_key"] = keys[:, 1]
-        return state.replace(pipeline_state=jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state),
-                             obs=pick(fresh.obs, state.obs), info=info)
+        return state.replace(
+            pipeline_state=jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state),
+            obs=pick(fresh.obs, state.obs),
+            info=info,
+        )
 
 
 def wrap_for_brax_training(env, episode_length: int = 1000, action_repeat: int = 1, randomization_fn=None):
     """Vmap, episode and fresh-key autoreset wrappers (brax's ``wrap_env_fn`` signature)."""
     if randomization_fn is not None:
-        raise ValueError("domain randomization by brax's randomization_fn is not supported by qpjax envs; "
-                         "their reset randomizes targets and currents")
+        raise ConfigurationError(
+            "domain randomization by brax's randomization_fn is not supported by qpjax envs; "
+            "their reset randomizes targets and currents"
+        )
     return AutoReset(EpisodeWrapper(VmapWrapper(env), episode_length, action_repeat))

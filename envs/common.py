@@ -5,13 +5,17 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from qpjax.errors import ConfigurationError
+
 
 def control_steps(model, control_dt: float, episode_seconds: float) -> tuple[int, int]:
     """``(physics steps per control step, control steps per episode)``; raises if
     ``control_dt`` is not a multiple of the model's timestep."""
     n_substeps = int(round(control_dt / model.opt.timestep))
     if n_substeps < 1 or abs(n_substeps * model.opt.timestep - control_dt) > 1e-9:
-        raise ValueError(f"control_dt={control_dt} is not a multiple of the model's timestep {model.opt.timestep}")
+        raise ConfigurationError(
+            f"control_dt={control_dt} is not a multiple of the model's timestep {model.opt.timestep}"
+        )
     return n_substeps, int(round(episode_seconds / control_dt))
 
 
@@ -32,7 +36,13 @@ def finish_step(state, data, info, obs, reward, ep, er, success, episode_steps):
     ep, er = jnp.where(finite, ep, 0.0), jnp.where(finite, er, 0.0)  # metrics stay finite; done says why
     success = jnp.where(finite, success, 0.0)
     last = info["t"] >= episode_steps
-    metrics = dict(state.metrics, position_error=ep, orientation_error=er,
-                   success=jnp.where(last, success, 0.0), success_now=success)
-    return state.replace(pipeline_state=data, obs=obs, reward=reward, done=(~finite).astype(reward.dtype),
-                         metrics=metrics, info=info)
+    metrics = dict(
+        state.metrics,
+        position_error=ep,
+        orientation_error=er,
+        success=jnp.where(last, success, 0.0),
+        success_now=success,
+    )
+    return state.replace(
+        pipeline_state=data, obs=obs, reward=reward, done=(~finite).astype(reward.dtype), metrics=metrics, info=info
+    )

@@ -30,6 +30,7 @@ from mujoco import mjx
 import qpjax
 from envs.action_layer import TaskSpaceEnv
 from envs.auv_station_keeping import THRUST_SCALE, AUVStationKeeping
+from qpjax.errors import ConfigurationError, ShapeError
 
 
 def _boxes(env):
@@ -54,7 +55,7 @@ class GymEnv(gymnasium.Env):
 
     def __init__(self, core, render_mode: str | None = None, width: int = 320, height: int = 240):
         if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise ConfigurationError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.core = core
         self.observation_space, self.action_space = _boxes(core)
         self.render_mode = render_mode
@@ -75,7 +76,7 @@ class GymEnv(gymnasium.Env):
             raise RuntimeError("call reset() before step()")
         action = np.asarray(action, np.float32)
         if action.shape != self.action_space.shape:
-            raise ValueError(f"action has shape {action.shape}; expected {self.action_space.shape}")
+            raise ShapeError(f"action has shape {action.shape}; expected {self.action_space.shape}")
         self.state = self._step(self.state, jnp.asarray(action))
         s = self.state
         truncated = bool(s.info["t"] >= _base(self.core).episode_steps)
@@ -117,10 +118,10 @@ class GymVectorEnv(gymnasium.vector.VectorEnv):
 
     def __init__(self, core, num_envs: int, mesh="auto"):
         if not (isinstance(num_envs, int) and num_envs >= 1):
-            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+            raise ConfigurationError(f"num_envs must be a positive int, got {num_envs!r}")
         if isinstance(mesh, str):
             if mesh != "auto":
-                raise ValueError(f"mesh must be a jax.sharding.Mesh, 'auto' or None, got {mesh!r}")
+                raise ConfigurationError(f"mesh must be a jax.sharding.Mesh, 'auto' or None, got {mesh!r}")
             count = len(jax.local_devices())
             mesh = qpjax.sharding.batch_mesh() if count > 1 and num_envs % count == 0 else None
         self.mesh = mesh
@@ -169,10 +170,11 @@ class GymVectorEnv(gymnasium.vector.VectorEnv):
             raise RuntimeError("call reset() before step()")
         actions = jnp.asarray(actions, self.state.obs.dtype)
         if actions.shape != self.action_space.shape:
-            raise ValueError(f"actions have shape {actions.shape}; expected {self.action_space.shape}")
+            raise ShapeError(f"actions have shape {actions.shape}; expected {self.action_space.shape}")
         self._rng, k = jax.random.split(self._rng)
         self.state, obs, reward, terminated, truncated, info = self._step_fn(
-            self.state, self._place(jax.random.split(k, self.num_envs)), self._place(actions))
+            self.state, self._place(jax.random.split(k, self.num_envs)), self._place(actions)
+        )
         return obs, reward, terminated, truncated, info
 
 

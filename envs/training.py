@@ -20,21 +20,60 @@ from envs.brax_training import wrap_for_brax_training
 
 # PPO budgets: "tiny" for the test, "small" for a CPU (minutes), "full" for one GPU
 CONFIGS = {
-    "tiny": dict(num_timesteps=512, num_envs=8, batch_size=8, num_minibatches=2, unroll_length=8,
-                 num_updates_per_batch=1, num_evals=1, num_eval_envs=8),  # one eval, after training
-    "small": dict(num_timesteps=300_000, num_envs=64, batch_size=64, num_minibatches=4, unroll_length=10,
-                  num_updates_per_batch=4, num_evals=11, num_eval_envs=64),
-    "full": dict(num_timesteps=10_000_000, num_envs=2048, batch_size=512, num_minibatches=8, unroll_length=10,
-                 num_updates_per_batch=4, num_evals=21, num_eval_envs=512),
+    "tiny": dict(
+        num_timesteps=512,
+        num_envs=8,
+        batch_size=8,
+        num_minibatches=2,
+        unroll_length=8,
+        num_updates_per_batch=1,
+        num_evals=1,
+        num_eval_envs=8,
+    ),  # one eval, after training
+    "small": dict(
+        num_timesteps=300_000,
+        num_envs=64,
+        batch_size=64,
+        num_minibatches=4,
+        unroll_length=10,
+        num_updates_per_batch=4,
+        num_evals=11,
+        num_eval_envs=64,
+    ),
+    "full": dict(
+        num_timesteps=10_000_000,
+        num_envs=2048,
+        batch_size=512,
+        num_minibatches=8,
+        unroll_length=10,
+        num_updates_per_batch=4,
+        num_evals=21,
+        num_eval_envs=512,
+    ),
 }
 # PPO's remaining settings, the same for every env and action space
-HYPERPARAMETERS = dict(learning_rate=3e-4, entropy_cost=1e-3, discounting=0.97, reward_scaling=0.1,
-                       normalize_observations=True, action_repeat=1, deterministic_eval=True)
+HYPERPARAMETERS = dict(
+    learning_rate=3e-4,
+    entropy_cost=1e-3,
+    discounting=0.97,
+    reward_scaling=0.1,
+    normalize_observations=True,
+    action_repeat=1,
+    deterministic_eval=True,
+)
 
 
-def train(env_name: str, config: str = "small", seed: int = 0, env_kwargs: dict | None = None,
-          timesteps: int | None = None, ppo_kwargs: dict | None = None, progress: bool = True,
-          on_eval=None, label: str | None = None) -> dict:
+def train(
+    env_name: str,
+    config: str = "small",
+    seed: int = 0,
+    env_kwargs: dict | None = None,
+    timesteps: int | None = None,
+    ppo_kwargs: dict | None = None,
+    progress: bool = True,
+    on_eval=None,
+    label: str | None = None,
+) -> dict:
     """Train one PPO policy on ``envs.make_core(env_name, **env_kwargs)``.
 
     Args:
@@ -59,31 +98,53 @@ def train(env_name: str, config: str = "small", seed: int = 0, env_kwargs: dict 
     bar = None
     if progress:
         from tqdm import tqdm
+
         bar = tqdm(total=cfg["num_timesteps"], desc=label or env_name, unit="step", leave=True)
 
     def record(finished=True):
         reached = [c for c in curve if c["success"] >= 0.9]
-        return {"label": label or env_name, "env": env_name, "env_kwargs": env_kwargs or {}, "config": config,
-                "seed": seed, "ppo": dict(cfg, **hyper), "episode_steps": base.episode_steps,
-                "control_dt": base.control_dt, "curve": list(curve),
-                "steps_to_90": reached[0]["step"] if reached else None,
-                "wall_s_to_90": reached[0]["wall_s"] if reached else None,
-                "final_success": curve[-1]["success"] if curve else None,
-                "wall_s": time.perf_counter() - t0, "finished": finished}
+        return {
+            "label": label or env_name,
+            "env": env_name,
+            "env_kwargs": env_kwargs or {},
+            "config": config,
+            "seed": seed,
+            "ppo": dict(cfg, **hyper),
+            "episode_steps": base.episode_steps,
+            "control_dt": base.control_dt,
+            "curve": list(curve),
+            "steps_to_90": reached[0]["step"] if reached else None,
+            "wall_s_to_90": reached[0]["wall_s"] if reached else None,
+            "final_success": curve[-1]["success"] if curve else None,
+            "wall_s": time.perf_counter() - t0,
+            "finished": finished,
+        }
 
     def progress_fn(step, metrics):
-        curve.append({"step": int(step), "wall_s": time.perf_counter() - t0,
-                      "success": float(metrics["eval/episode_success"]),
-                      "reward": float(metrics["eval/episode_reward"]),
-                      "position_error": float(metrics["eval/episode_position_error"]) / base.episode_steps})
+        curve.append(
+            {
+                "step": int(step),
+                "wall_s": time.perf_counter() - t0,
+                "success": float(metrics["eval/episode_success"]),
+                "reward": float(metrics["eval/episode_reward"]),
+                "position_error": float(metrics["eval/episode_position_error"]) / base.episode_steps,
+            }
+        )
         if bar is not None:
             bar.update(int(step) - bar.n)
             bar.set_postfix(success=f"{curve[-1]['success']:.2f}")
         if on_eval is not None:
             on_eval(record(finished=False))
 
-    ppo_train(environment=env, episode_length=base.episode_steps, wrap_env_fn=wrap_for_brax_training,
-              seed=seed, progress_fn=progress_fn, **hyper, **cfg)
+    ppo_train(
+        environment=env,
+        episode_length=base.episode_steps,
+        wrap_env_fn=wrap_for_brax_training,
+        seed=seed,
+        progress_fn=progress_fn,
+        **hyper,
+        **cfg,
+    )
     if bar is not None:
         bar.close()
     return record()

@@ -17,15 +17,18 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import envs  # noqa: F401  (MUJOCO_GL, XLA flags)
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 from PIL import Image
 
+import envs  # noqa: F401  (MUJOCO_GL, XLA flags)
+
 DOCS = Path(__file__).resolve().parents[1] / "docs"
-SETTINGS = {  # core env, the observation entries holding the pose error the action acts on, gain, camera (distance, azimuth, elevation)
+# core env, the observation entries holding the pose error the action acts on, gain,
+# camera (distance, azimuth, elevation), output file
+SETTINGS = {
     "arm": ("ArmReachTwist", slice(23, 29), 4.0, (1.6, 140.0, -20.0), "arm_reach.gif"),
     "auv": ("AUVStationKeepingTwist", jnp.array([0, 1, 2, 5]), 2.0, (2.8, 120.0, -25.0), "auv_station_keeping.gif"),
 }
@@ -65,8 +68,14 @@ def render(core, qpos, target, camera, every: int, size=(240, 320)):
             renderer.update_scene(data, camera=cam)
             scn = renderer.scene
             if scn.ngeom < scn.maxgeom:  # the target, a small red sphere
-                mujoco.mjv_initGeom(scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([0.02, 0, 0]),
-                                    target[e, k], np.eye(3).ravel(), np.array([1, 0.1, 0.1, 1.0], np.float32))
+                mujoco.mjv_initGeom(
+                    scn.geoms[scn.ngeom],
+                    mujoco.mjtGeom.mjGEOM_SPHERE,
+                    np.array([0.02, 0, 0]),
+                    target[e, k],
+                    np.eye(3).ravel(),
+                    np.array([1, 0.1, 0.1, 1.0], np.float32),
+                )
                 scn.ngeom += 1
             frames.append(Image.fromarray(renderer.render()))
     renderer.close()

@@ -25,13 +25,13 @@ import sys
 import time
 from pathlib import Path
 
-import qpjax  # noqa: F401  (XLA flags before jax starts)
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import mjx
 
+import qpjax  # noqa: F401  (XLA flags before jax starts)
 from qpjax import constraints, models, tasks
 
 SITES = {"panda": "tcp", "arm3": "tip"}
@@ -49,8 +49,9 @@ class Setup:
         self.model.opt.ls_iterations = 4
         site = SITES[model_name]
         self.substeps = int(round(control_dt / self.model.opt.timestep))
-        ctrl = qpjax.KinematicTreeController(self.model, dt=control_dt, force_output=True,
-                                             include_bias_force_in_command=True)
+        ctrl = qpjax.KinematicTreeController(
+            self.model, dt=control_dt, force_output=True, include_bias_force_in_command=True
+        )
         ctrl.add_task("track", tasks.BodyPositionTask(site), priority=0)
         ctrl.add_task("posture", tasks.JointPositionTask(), priority=1)
         ctrl.add_constraint("position", constraints.JointPositionConstraint())
@@ -103,14 +104,15 @@ def rollout_cost(theta, setup: Setup):
         d = jax.lax.fori_loop(0, setup.substeps, lambda _, x: mjx.step(mm, x), d)
         err = target - ctl.kinematics(d).pos[setup.site]
         effort = jnp.sum((cmd.joint_force / setup.torque_max) ** 2)
-        return d, (jnp.sum(err ** 2), effort)
+        return d, (jnp.sum(err**2), effort)
 
     _, (err2, effort) = jax.lax.scan(control, data, jnp.arange(setup.steps))
-    return jnp.mean(err2) / 0.01 ** 2 + 1e-4 * jnp.mean(effort)
+    return jnp.mean(err2) / 0.01**2 + 1e-4 * jnp.mean(effort)
 
 
 def main(argv=None):
     import optax
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", default="panda", choices=sorted(SITES))
     ap.add_argument("--steps", type=int, default=40, help="Adam steps")
@@ -128,6 +130,7 @@ def main(argv=None):
     print(f"compile + first step {time.perf_counter() - t0:.1f} s on {jax.devices()[0].platform}")
     history = []
     from tqdm import tqdm
+
     for it in tqdm(range(args.steps), desc="tuning"):
         cost, g = value_and_grad(theta)
         history.append({"step": it, "cost": float(cost), "theta": np.asarray(theta).tolist()})
@@ -136,18 +139,30 @@ def main(argv=None):
     final = float(value_and_grad(theta)[0])
     wall = time.perf_counter() - t0
     k, w, kq, alpha = np.asarray(theta)
-    print(f"cost {history[0]['cost']:.3f} -> {final:.3f} ({final / history[0]['cost']:.1%}); "
-          f"k = {np.exp(k):.1f} 1/s, w = {np.exp(w):.3f}, k_q = {np.exp(kq):.2f} 1/s, α = {alpha:.2f}")
+    print(
+        f"cost {history[0]['cost']:.3f} -> {final:.3f} ({final / history[0]['cost']:.1%}); "
+        f"k = {np.exp(k):.1f} 1/s, w = {np.exp(w):.3f}, k_q = {np.exp(kq):.2f} 1/s, α = {alpha:.2f}"
+    )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    record = {"model": args.model, "device": jax.devices()[0].device_kind, "rollout_steps": setup.steps,
-              "adam_steps": args.steps, "initial_cost": history[0]["cost"], "final_cost": final,
-              "theta_final": np.asarray(theta).tolist(), "wall_s": wall, "history": history}
+    record = {
+        "model": args.model,
+        "device": jax.devices()[0].device_kind,
+        "rollout_steps": setup.steps,
+        "adam_steps": args.steps,
+        "initial_cost": history[0]["cost"],
+        "final_cost": final,
+        "theta_final": np.asarray(theta).tolist(),
+        "wall_s": wall,
+        "history": history,
+    }
     (out / f"tune_gains_{args.model}.json").write_text(json.dumps(record, indent=1))
     try:
         import matplotlib
+
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+
         fig, ax = plt.subplots(figsize=(5, 3.2))
         ax.semilogy([h["cost"] for h in history] + [final])
         ax.set_xlabel("Adam step")

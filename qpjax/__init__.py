@@ -4,17 +4,27 @@ The functional core is :func:`solve_hierarchy` over :class:`LeastSquares`,
 :class:`Linear`, :class:`Inequality` and :class:`Equality` terms.
 """
 
-from qpjax._startup import ensure_cpu_flags as _ensure_cpu_flags, ensure_headless_gl as _ensure_headless_gl
+from qpjax._startup import ensure_cpu_flags as _ensure_cpu_flags
+from qpjax._startup import ensure_headless_gl as _ensure_headless_gl
 
 _ensure_cpu_flags()  # before jax initialises its backends
 _ensure_headless_gl()  # before mujoco is imported
 
-from qpjax.solver import (HierarchySolution, SolverOptions, Status, level_costs, levels_by_priority,  # noqa: E402
-                          solve_hierarchy)
-from qpjax.priority import Priority, TaskWeight  # noqa: E402
-from qpjax.solver import Equality, Inequality, LeastSquares, Linear  # noqa: E402
-from qpjax import constraints, models, rotation, sharding, tasks  # noqa: E402
+from qpjax import constraints, errors, models, rotation, sharding, tasks  # noqa: E402
 from qpjax.controllers import AUVCommand, AUVController, KinematicTreeCommand, KinematicTreeController  # noqa: E402
+from qpjax.errors import QpjaxError  # noqa: E402
+from qpjax.solver import (  # noqa: E402  # noqa: E402
+    Equality,
+    HierarchySolution,
+    Inequality,
+    LeastSquares,
+    Linear,
+    SolverOptions,
+    Status,
+    level_costs,
+    levels_by_priority,
+    solve_hierarchy,
+)
 
 __all__ = [
     "AUVCommand",
@@ -22,6 +32,7 @@ __all__ = [
     "KinematicTreeCommand",
     "KinematicTreeController",
     "constraints",
+    "errors",
     "models",
     "rotation",
     "sharding",
@@ -30,11 +41,10 @@ __all__ = [
     "HierarchySolution",
     "Inequality",
     "LeastSquares",
+    "QpjaxError",
     "Linear",
-    "Priority",
     "SolverOptions",
     "Status",
-    "TaskWeight",
     "level_costs",
     "levels_by_priority",
     "solve_hierarchy",

@@ -15,6 +15,7 @@ when an EGL library is installed; mujoco reads it when first imported (and its
 import fails outright if ``MUJOCO_GL=egl`` names a library that is not there,
 as on a GPU node without ``libEGL``). A value already set is kept.
 """
+
 import ctypes.util
 import os
 import sys

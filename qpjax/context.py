@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 
 from qpjax import kinematics
+from qpjax.errors import ModelError
 from qpjax.kinematics import Frame, Kinematics
 from qpjax.rotation import skew
 
@@ -57,10 +58,10 @@ class BuildContext(FrameRegistry):
         idx = []
         for j in joints:
             if j not in self.joints:
-                raise ValueError(f"joint {j!r} is not a controlled joint; controlled: {', '.join(self.joints)}")
+                raise ModelError(f"joint {j!r} is not a controlled joint; controlled: {', '.join(self.joints)}")
             idx.append(self.joints.index(j))
         if len(set(idx)) != len(idx):
-            raise ValueError(f"duplicate joints in {list(joints)}")
+            raise ModelError(f"duplicate joints in {list(joints)}")
         return np.asarray(idx)
 
 

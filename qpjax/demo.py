@@ -11,20 +11,24 @@ jitted ``lax.scan``; the tracking error is printed over time.
 import argparse
 import time
 
-import qpjax  # noqa: F401  (XLA flags before jax starts)
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import mjx
 
+import qpjax  # noqa: F401  (XLA flags before jax starts)
 from qpjax import constraints, models, rotation, tasks
 
 
 def build_controller(model, iterations=20):
-    ctrl = qpjax.KinematicTreeController(model, dt=float(model.opt.timestep), force_output=True,
-                                         include_bias_force_in_command=True,
-                                         options=qpjax.SolverOptions(iterations=iterations))
+    ctrl = qpjax.KinematicTreeController(
+        model,
+        dt=float(model.opt.timestep),
+        force_output=True,
+        include_bias_force_in_command=True,
+        options=qpjax.SolverOptions(iterations=iterations),
+    )
     ctrl.add_task("reach", tasks.BodyPoseTask("tcp"), priority=0)
     ctrl.add_task("posture", tasks.JointPositionTask(), priority=1, weight=0.1)
     ctrl.add_constraint("position", constraints.JointPositionConstraint())
@@ -60,18 +64,21 @@ def main(argv=None):
 
     pos, quat = random_targets(model, args.batch, np.random.default_rng(0))
     params = jax.tree.map(lambda a: jnp.broadcast_to(a, (args.batch,) + a.shape), controller.init_params())
-    params["reach"] = params["reach"]._replace(position=jnp.asarray(pos, jnp.float32),
-                                               orientation=jnp.asarray(quat, jnp.float32))
+    params["reach"] = params["reach"]._replace(
+        position_target=jnp.asarray(pos, jnp.float32), orientation_target=jnp.asarray(quat, jnp.float32)
+    )
     params["posture"] = params["posture"]._replace(
-        target=jnp.broadcast_to(jnp.asarray(model.key_qpos[0], jnp.float32), (args.batch, model.nq)))
+        target=jnp.broadcast_to(jnp.asarray(model.key_qpos[0], jnp.float32), (args.batch, model.nq))
+    )
     data = jax.vmap(lambda _: controller.make_data(model.key_qpos[0]))(jnp.arange(args.batch))
 
     def one_arm(d, p):
         cmd = controller.solve(p, d)
         kin = controller.kinematics(d)
-        err_p = jnp.linalg.norm(p["reach"].position - kin.pos[tcp])
-        err_r = jnp.linalg.norm(rotation.log(rotation.quaternion_to_matrix(p["reach"].orientation)
-                                             @ kin.rot[tcp].T))
+        err_p = jnp.linalg.norm(p["reach"].position_target - kin.pos[tcp])
+        err_r = jnp.linalg.norm(
+            rotation.log(rotation.quaternion_to_matrix(p["reach"].orientation_target) @ kin.rot[tcp].T)
+        )
         return mjx.step(mm, d.replace(ctrl=cmd.joint_force)), (err_p, err_r, cmd.status)
 
     def step(d, _):
@@ -84,18 +91,26 @@ def main(argv=None):
     t1 = time.perf_counter()
     err_p, err_r, status = jax.block_until_ready(compiled(data))
     t2 = time.perf_counter()
-    print(f"qpjax demo: {args.batch} Panda arms, 2-level controller (pose > posture), joint position, "
-          f"velocity and torque limits, {steps} steps of {model.opt.timestep * 1e3:.0f} ms "
-          f"on {jax.devices()[0].platform}")
-    print(f"compile {t1 - t0:.1f} s, run {t2 - t1:.2f} s "
-          f"({(t2 - t1) / (steps * args.batch) * 1e6:.0f} µs per arm-step incl. physics)")
-    print(f"{'t [s]':>6} {'pos err mean [mm]':>18} {'max [mm]':>9} {'rot err mean [rad]':>19} "
-          f"{'max [rad]':>10} {'solved':>7}")
+    print(
+        f"qpjax demo: {args.batch} Panda arms, 2-level controller (pose > posture), joint position, "
+        f"velocity and torque limits, {steps} steps of {model.opt.timestep * 1e3:.0f} ms "
+        f"on {jax.devices()[0].platform}"
+    )
+    print(
+        f"compile {t1 - t0:.1f} s, run {t2 - t1:.2f} s "
+        f"({(t2 - t1) / (steps * args.batch) * 1e6:.0f} µs per arm-step incl. physics)"
+    )
+    print(
+        f"{'t [s]':>6} {'pos err mean [mm]':>18} {'max [mm]':>9} {'rot err mean [rad]':>19} "
+        f"{'max [rad]':>10} {'solved':>7}"
+    )
     err_p, err_r, status = map(np.asarray, (err_p, err_r, status))
     for k in list(range(0, steps, max(1, steps // 10))) + [steps - 1]:
-        print(f"{k * model.opt.timestep:6.2f} {1e3 * err_p[k].mean():18.2f} {1e3 * err_p[k].max():9.2f} "
-              f"{err_r[k].mean():19.4f} {err_r[k].max():10.4f} "
-              f"{np.mean(status[k] == qpjax.Status.SOLUTION_FOUND):7.0%}")
+        print(
+            f"{k * model.opt.timestep:6.2f} {1e3 * err_p[k].mean():18.2f} {1e3 * err_p[k].max():9.2f} "
+            f"{err_r[k].mean():19.4f} {err_r[k].max():10.4f} "
+            f"{np.mean(status[k] == qpjax.Status.SOLUTION_FOUND):7.0%}"
+        )
     ok = err_p[-1].max() < 1e-3 and err_r[-1].max() < 1e-2
     print("every arm reached its target pose (< 1 mm, < 0.01 rad)" if ok else "some arms did not reach their target")
     return 0 if ok else 1

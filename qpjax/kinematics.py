@@ -26,6 +26,8 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from qpjax.errors import ModelError
+
 
 class Frame(NamedTuple):
     """A frame on the robot: a MuJoCo body or site, by id (static)."""
@@ -57,15 +59,20 @@ def frame(model: mujoco.MjModel, name: str) -> Frame:
         return Frame("site", sid, int(model.site_bodyid[sid]))
     bodies = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(model.nbody)]
     sites = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SITE, i) for i in range(model.nsite)]
-    raise ValueError(f"unknown body or site {name!r}; bodies: {', '.join(b for b in bodies if b)}; "
-                     f"sites: {', '.join(s for s in sites if s) or '(none)'}")
+    raise ModelError(
+        f"unknown body or site {name!r}; bodies: {', '.join(b for b in bodies if b)}; "
+        f"sites: {', '.join(s for s in sites if s) or '(none)'}"
+    )
 
 
 def joint_dofs(model: mujoco.MjModel, joints) -> tuple[list[int], list[int]]:
     """(dof indices, qpos indices) of named hinge/slide joints (None: all of them)."""
     hinge_slide = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
-    valid = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)
-             if model.jnt_type[j] in hinge_slide]
+    valid = [
+        mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+        for j in range(model.njnt)
+        if model.jnt_type[j] in hinge_slide
+    ]
     if joints is None:
         ids = [j for j in range(model.njnt) if model.jnt_type[j] in hinge_slide]
     else:
@@ -73,12 +80,12 @@ def joint_dofs(model: mujoco.MjModel, joints) -> tuple[list[int], list[int]]:
         for name in joints:
             j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
             if j < 0 or model.jnt_type[j] not in hinge_slide:
-                raise ValueError(f"unknown hinge/slide joint {name!r}; valid joints: {', '.join(valid)}")
+                raise ModelError(f"unknown hinge/slide joint {name!r}; valid joints: {', '.join(valid)}")
             ids.append(j)
         if len(set(ids)) != len(ids):
-            raise ValueError(f"duplicate joints in {list(joints)}")
+            raise ModelError(f"duplicate joints in {list(joints)}")
     if not ids:
-        raise ValueError("the model has no hinge or slide joint to control")
+        raise ModelError("the model has no hinge or slide joint to control")
     return [int(model.jnt_dofadr[j]) for j in ids], [int(model.jnt_qposadr[j]) for j in ids]
 
 
@@ -109,8 +116,14 @@ def _stages(m: mjx.Model, d: mjx.Data) -> mjx.Data:
     return mjx.rne(m, d)
 
 
-def compute(m: mjx.Model, d: mjx.Data, frames: tuple[Frame, ...], dofs: tuple[int, ...],
-            qpos_idx: tuple[int, ...], need_dynamics: bool = True) -> Kinematics:
+def compute(
+    m: mjx.Model,
+    d: mjx.Data,
+    frames: tuple[Frame, ...],
+    dofs: tuple[int, ...],
+    qpos_idx: tuple[int, ...],
+    need_dynamics: bool = True,
+) -> Kinematics:
     """See the module docstring. ``frames``, ``dofs``, ``qpos_idx`` are static."""
     d = _stages(m, d) if need_dynamics else mjx.com_pos(m, mjx.kinematics(m, d))
     dofs = np.asarray(dofs)
@@ -126,7 +139,9 @@ def compute(m: mjx.Model, d: mjx.Data, frames: tuple[Frame, ...], dofs: tuple[in
                 p, R = d.site_xpos[f.id], d.site_xmat[f.id].reshape(3, 3)
             jacp, jacr = mjx.jac(m, d, p, f.body)  # (nv, 3) each
             J = jnp.concatenate([jacp.T, jacr.T], axis=0)[:, dofs]
-        pos.append(p); rot.append(R); jac.append(J)
+        pos.append(p)
+        rot.append(R)
+        jac.append(J)
     nc = len(dofs)
     if need_dynamics:
         M = mjx.full_m(m, d)[np.ix_(dofs, dofs)]
@@ -135,8 +150,9 @@ def compute(m: mjx.Model, d: mjx.Data, frames: tuple[Frame, ...], dofs: tuple[in
         M = jnp.zeros((nc, nc), d.qpos.dtype)
         bias = jnp.zeros((nc,), d.qpos.dtype)
     stack = lambda xs, shape: jnp.stack(xs) if xs else jnp.zeros((0,) + shape, d.qpos.dtype)
-    kin = Kinematics(stack(pos, (3,)), stack(rot, (3, 3)), stack(jac, (6, nc)), M, bias,
-                     d.qpos[np.asarray(qpos_idx)], d.qvel[dofs])
+    kin = Kinematics(
+        stack(pos, (3,)), stack(rot, (3, 3)), stack(jac, (6, nc)), M, bias, d.qpos[np.asarray(qpos_idx)], d.qvel[dofs]
+    )
     # in the dtype of the state (MJX may compute in the model's float64 under x64)
     return jax.tree.map(lambda a: a.astype(d.qpos.dtype), kin)
 
@@ -162,19 +178,30 @@ class VehicleKinematics(NamedTuple):
     f_prev: jax.Array
 
 
-def compute_vehicle(m: mjx.Model, d: mjx.Data, frames: tuple[Frame, ...], body: int, dof: int,
-                    sites: tuple[int, ...], actuators: tuple[int, ...], gears: np.ndarray) -> VehicleKinematics:
+def compute_vehicle(
+    m: mjx.Model,
+    d: mjx.Data,
+    frames: tuple[Frame, ...],
+    body: int,
+    dof: int,
+    sites: tuple[int, ...],
+    actuators: tuple[int, ...],
+    gears: np.ndarray,
+) -> VehicleKinematics:
     """Vehicle kinematics; ``body`` has a free joint whose dofs start at ``dof``."""
     d = mjx.kinematics(m, d)
     dtype = d.qpos.dtype
     pos, rot = [], []
     for f in frames:
         if f.kind == "world":
-            pos.append(jnp.zeros(3, dtype)); rot.append(jnp.eye(3, dtype=dtype))
+            pos.append(jnp.zeros(3, dtype))
+            rot.append(jnp.eye(3, dtype=dtype))
         elif f.kind == "body":
-            pos.append(d.xpos[f.id]); rot.append(d.xmat[f.id].reshape(3, 3))
+            pos.append(d.xpos[f.id])
+            rot.append(d.xmat[f.id].reshape(3, 3))
         else:
-            pos.append(d.site_xpos[f.id]); rot.append(d.site_xmat[f.id].reshape(3, 3))
+            pos.append(d.site_xpos[f.id])
+            rot.append(d.site_xmat[f.id].reshape(3, 3))
     R_b, p_b = d.xmat[body].reshape(3, 3), d.xpos[body]
     sites = np.asarray(sites)
     R_s = R_b.T @ d.site_xmat[sites].reshape(-1, 3, 3)  # (nt, 3, 3) site in body
@@ -183,7 +210,7 @@ def compute_vehicle(m: mjx.Model, d: mjx.Data, frames: tuple[Frame, ...], body: 
     force = jnp.einsum("tij,tj->ti", R_s, g[:, :3])
     torque = jnp.cross(p_s, force) + jnp.einsum("tij,tj->ti", R_s, g[:, 3:])
     B = jnp.concatenate([force, torque], axis=1).T
-    qv = d.qvel[dof:dof + 6]
+    qv = d.qvel[dof : dof + 6]
     twist = jnp.concatenate([qv[:3], R_b @ qv[3:]])  # free joint: linear in world, angular in body
     kin = VehicleKinematics(jnp.stack(pos), jnp.stack(rot), twist, B, d.ctrl[np.asarray(actuators)])
     return jax.tree.map(lambda a: a.astype(dtype), kin)

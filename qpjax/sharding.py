@@ -18,6 +18,8 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from qpjax.errors import ShapeError
+
 AXIS = "batch"
 
 
@@ -44,8 +46,10 @@ def shard_batch(tree, mesh: Mesh | None = None):
 
     def put(a):
         if np.ndim(a) == 0 or np.shape(a)[0] % count:
-            raise ValueError(f"cannot shard an array of shape {np.shape(a)} over {count} devices: its leading "
-                             f"(batch) axis must be a multiple of {count}")
+            raise ShapeError(
+                f"cannot shard an array of shape {np.shape(a)} over {count} devices: its leading "
+                f"(batch) axis must be a multiple of {count}"
+            )
         return jax.device_put(a, sharding)
 
     return jax.tree.map(put, tree)

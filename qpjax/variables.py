@@ -42,11 +42,13 @@ class Variables:
     def assemble(self, blocks: dict, rows: int, dtype) -> jax.Array:
         """``(rows, n)`` matrix from ``{block name: (rows, size) matrix}``, each matrix
         acting on the block's physical value."""
-        parts = [blocks[name] * self.scale(name) if name in blocks else jnp.zeros((rows, self.size), dtype)
-                 for name in self.names]
+        parts = [
+            blocks[name] * self.scale(name) if name in blocks else jnp.zeros((rows, self.size), dtype)
+            for name in self.names
+        ]
         return jnp.concatenate(parts, axis=1)
 
     def get(self, x: jax.Array, name: str) -> jax.Array:
         """The physical value of block ``name`` in ``x``."""
         o = self.offset(name)
-        return self.scale(name) * x[o:o + self.size]
+        return self.scale(name) * x[o : o + self.size]

@@ -32,7 +32,7 @@ def c_actuation(m, qpos, actuators, body):
         d.ctrl[:] = 0
         d.ctrl[a] = 1.0
         mujoco.mj_fwdActuation(m, d)
-        qf = d.qfrc_actuator[dof:dof + 6]
+        qf = d.qfrc_actuator[dof : dof + 6]
         cols.append(np.concatenate([R.T @ qf[:3], qf[3:]]))
     return np.array(cols).T, d
 
@@ -78,7 +78,9 @@ def test_actuation_matrix_moving_thrusters():
     c = ctrl.build()
     kin = jax.jit(c.kinematics)
     rng = np.random.default_rng(1)
-    hinge = [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in ("azimuth_left", "azimuth_right")]
+    hinge = [
+        m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in ("azimuth_left", "azimuth_right")
+    ]
     seen = []
     for angles in ([0.0, 0.0], [0.7, -0.4], [-1.5, 2.0]):
         qpos = np.concatenate([random_pose(rng), np.zeros(2)])
@@ -126,8 +128,8 @@ def test_saturation_priorities_underwater(rov):
     ctrl.add_constraint("limits", C.ThrustLimitConstraint())
     c = ctrl.build()
     p = c.init_params()
-    F0 = np.array([0, 0, -60.0, 4.0, -3.0, 0])      # heave, roll, pitch
-    F1 = np.array([400.0, 0, 0, 0, 0, 60.0])        # surge and yaw, beyond the thrusters
+    F0 = np.array([0, 0, -60.0, 4.0, -3.0, 0])  # heave, roll, pitch
+    F1 = np.array([400.0, 0, 0, 0, 0, 60.0])  # surge and yaw, beyond the thrusters
     p["attitude"] = p["attitude"]._replace(target=jnp.asarray(F0), selection=jnp.array([0, 0, 1, 1, 1, 0.0]))
     p["motion"] = p["motion"]._replace(target=jnp.asarray(F1), selection=jnp.array([1, 0, 0, 0, 0, 1.0]))
     qpos = np.array([0, 0, -2.0, 1, 0, 0, 0])
@@ -137,17 +139,21 @@ def test_saturation_priorities_underwater(rov):
     B = np.asarray(c.kinematics(c.make_data(qpos)).B, np.float64)
     lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
     assert np.all(f <= hi + 1e-6) and np.all(f >= lo - 1e-6)
-    np.testing.assert_allclose((B @ f)[[2, 3, 4]], F0[[2, 3, 4]], atol=1e-5)   # level 0 exact
-    assert np.any(np.abs(f - hi) < 1e-3) or np.any(np.abs(f - lo) < 1e-3)     # saturated
+    np.testing.assert_allclose((B @ f)[[2, 3, 4]], F0[[2, 3, 4]], atol=1e-5)  # level 0 exact
+    assert np.any(np.abs(f - hi) < 1e-3) or np.any(np.abs(f - lo) < 1e-3)  # saturated
     # the whole hierarchy against the float64 reference
     S0, S1 = np.diag([0, 0, 1, 1, 1, 0.0]), np.diag([1, 0, 0, 0, 0, 1.0])
-    levels = [[qpjax.LeastSquares(S0 @ B, S0 @ F0)], [qpjax.LeastSquares(S1 @ B, S1 @ F1)],
-              [qpjax.LeastSquares(np.eye(8), np.zeros(8), 1e-3)]]
+    levels = [
+        [qpjax.LeastSquares(S0 @ B, S0 @ F0)],
+        [qpjax.LeastSquares(S1 @ B, S1 @ F1)],
+        [qpjax.LeastSquares(np.eye(8), np.zeros(8), 1e-3)],
+    ]
     box = qpjax.Inequality(np.vstack([np.eye(8), -np.eye(8)]), np.concatenate([hi, -lo]))
     xs, ok = reference_hierarchy(levels, [box])
     assert all(ok)
-    np.testing.assert_allclose(qpjax.level_costs(levels, f)[:2], qpjax.level_costs(levels, xs[-1])[:2],
-                               rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(
+        qpjax.level_costs(levels, f)[:2], qpjax.level_costs(levels, xs[-1])[:2], rtol=1e-4, atol=1e-4
+    )
     # unreachable: a NaN wrench target gives the safe command, not NaN
     p["motion"] = p["motion"]._replace(target=jnp.full(6, jnp.nan))
     bad = jax.jit(c.solve)(p, c.make_data(qpos))
@@ -196,7 +202,9 @@ def test_moving_thrusters_reach_surge_and_yaw_rate():
     m = qpjax.models.load("azimuth_auv")
     thrusters = ["pod_left", "pod_right", "tunnel", "vertical_bow", "vertical_stern"]
     ctrl = qpjax.AUVController(m, vehicle="hull", thrusters=thrusters, dt=0.02)
-    ctrl.add_task("depth", T.BodyPoseTask("hull", reference="hull"), priority=0)  # heave and pitch rows in the body frame
+    ctrl.add_task(
+        "depth", T.BodyPoseTask("hull", reference="hull"), priority=0
+    )  # heave and pitch rows in the body frame
     ctrl.add_task("motion", T.BodyVelocityTask("hull", reference="hull"), priority=1)
     ctrl.add_task("least", T.LeastThrustTask(), priority=2, weight=1e-3)
     ctrl.add_constraint("limits", C.ThrustLimitConstraint())
@@ -206,9 +214,12 @@ def test_moving_thrusters_reach_surge_and_yaw_rate():
     # surge drag fed forward, ½ ρ A |v| v: the inertia boxes of hull (0.19 x 0.19 m), pods and buoyancy
     # body give A ≈ 0.072 m², so D₂ ≈ 36
     # a P velocity loop: a stiff gain keeps the steady error of the unmodelled drag small
-    p["motion"] = p["motion"]._replace(target=jnp.array([0.5, 0, 0, 0, 0, 0.2]), gain=jnp.full(6, 60.0),
-                                       quadratic_damping=jnp.array([36.0, 0, 0, 0, 0, 0]),
-                                       selection=jnp.array([1, 0, 0, 0, 0, 1.0]))
+    p["motion"] = p["motion"]._replace(
+        target=jnp.array([0.5, 0, 0, 0, 0, 0.2]),
+        gain=jnp.full(6, 60.0),
+        quadratic_damping=jnp.array([36.0, 0, 0, 0, 0, 0]),
+        selection=jnp.array([1, 0, 0, 0, 0, 1.0]),
+    )
     d = c.make_data()
     azimuth = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in ("azimuth_left", "azimuth_right")]
     d = d.replace(ctrl=d.ctrl.at[np.asarray(azimuth)].set(jnp.array([0.3, -0.3])))  # pods toed in

@@ -4,7 +4,6 @@ References: Gymnasium's ``check_env``; C MuJoCo (``mj_objectVelocity``) for the
 end-effector twist the action layer produces; the unbatched step for the
 batched one; a second run under the same seed for determinism."""
 
-import envs
 import gymnasium
 import jax
 import jax.numpy as jnp
@@ -14,6 +13,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from mujoco import mjx
 
+import envs
 import qpjax
 
 pytestmark = pytest.mark.slow  # compile-heavy: the full suite only (`pytest -m "not slow"` skips it)

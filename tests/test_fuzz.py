@@ -18,7 +18,7 @@ def test_seeded_fuzz_never_claims_a_wrong_answer(dtype):
     problems = [draw(structure, c, rng) for c in classes]
     stacked = jax.tree.map(lambda *a: np.stack(a), *[terms(p, dtype) for p in problems])
     sol = jax.jit(jax.vmap(lambda lv, gi, ge: qpjax.solve_hierarchy(lv, gi, ge)))(*stacked)
-    x, lx, ls, st = (np.asarray(a) for a in (sol.x, sol.level_x, sol.levels_solved, sol.status))
+    x, lx, ls, st = (np.asarray(a) for a in (sol.x, sol.level_x, sol.num_levels_solved, sol.status))
     assert np.all(np.isfinite(x)) and np.all(np.isfinite(lx))
     claims = [check((problems[i], dtype, x[i], ls[i], lx[i])) for i in range(len(problems))]
     failures = [(classes[i], f) for i, (f, _) in enumerate(claims) if f]

@@ -24,7 +24,8 @@ def solver(method):
     if method not in _solvers:
         opts = OPTIONS[method]
         _solvers[method] = jax.jit(
-            lambda lv, iq, eq=(), fb=None: qpjax.solve_hierarchy(lv, iq, eq, options=opts, fallback=fb))
+            lambda lv, iq, eq=(), fb=None: qpjax.solve_hierarchy(lv, iq, eq, options=opts, fallback=fb)
+        )
     return _solvers[method]
 
 
@@ -82,9 +83,12 @@ def test_float32_nullspace_never_nan():
 
 # --- status ---------------------------------------------------------------------------
 
+
 def _box(n, lo, hi, dtype=np.float64):
-    return qpjax.Inequality(np.vstack([np.eye(n), -np.eye(n)]).astype(dtype),
-                            np.concatenate([np.full(n, hi), -np.full(n, lo)]).astype(dtype))
+    return qpjax.Inequality(
+        np.vstack([np.eye(n), -np.eye(n)]).astype(dtype),
+        np.concatenate([np.full(n, hi), -np.full(n, lo)]).astype(dtype),
+    )
 
 
 @pytest.mark.parametrize("method", ["nullspace", "band"])
@@ -93,13 +97,15 @@ def _box(n, lo, hi, dtype=np.float64):
 def test_infeasible_global_constraints_give_no_solution(method, seed, gap):
     rng = np.random.default_rng(seed)
     n = 4
-    levels = [[qpjax.LeastSquares(rng.normal(size=(3, n)), rng.normal(size=3))],
-              [qpjax.LeastSquares(np.eye(n), np.zeros(n))]]
+    levels = [
+        [qpjax.LeastSquares(rng.normal(size=(3, n)), rng.normal(size=3))],
+        [qpjax.LeastSquares(np.eye(n), np.zeros(n))],
+    ]
     ineq = [_box(n, gap, -gap)]  # lower bound above upper bound
     fallback = rng.normal(size=n)
     sol = solver(method)(levels, ineq, (), fallback)
     assert int(sol.status) == qpjax.Status.NO_SOLUTION
-    assert int(sol.levels_solved) == 0
+    assert int(sol.num_levels_solved) == 0
     np.testing.assert_allclose(sol.x, fallback)
 
 
@@ -120,7 +126,7 @@ def test_level_local_constraint_makes_level_2_infeasible(method, seed):
     ref_xs, ref_ok = reference_hierarchy([[t0], [t1], [t2, bad]], [box])
     assert ref_ok == [True, True, False]
     assert int(sol.status) == qpjax.Status.PARTIAL_SOLUTION_FOUND
-    assert int(sol.levels_solved) == 2
+    assert int(sol.num_levels_solved) == 2
     np.testing.assert_allclose(sol.x, sol.level_x[1])
     # the level-1 solution is the reference's level-1 optimum (same frozen values)
     for t in (t0, t1):
@@ -134,20 +140,23 @@ def test_nan_target_never_gives_nan(dtype, where):
     n = 5
     b0, b1, h = rng.normal(size=3), rng.normal(size=n), np.ones(2 * n)
     {"level0": b0, "level1": b1, "constraint": h}[where][0] = np.nan
-    levels = [[qpjax.LeastSquares(rng.normal(size=(3, n)).astype(dtype), b0.astype(dtype))],
-              [qpjax.LeastSquares(np.eye(n, dtype=dtype), b1.astype(dtype))]]
+    levels = [
+        [qpjax.LeastSquares(rng.normal(size=(3, n)).astype(dtype), b0.astype(dtype))],
+        [qpjax.LeastSquares(np.eye(n, dtype=dtype), b1.astype(dtype))],
+    ]
     ineq = [qpjax.Inequality(np.vstack([np.eye(n), -np.eye(n)]).astype(dtype), h.astype(dtype))]
     sol = solver("nullspace")(levels, ineq, [])
     assert np.all(np.isfinite(np.asarray(sol.x)))
     assert int(sol.status) != qpjax.Status.SOLUTION_FOUND
     expected = {"level0": 0, "level1": 1, "constraint": 0}[where]
-    assert int(sol.levels_solved) == expected
+    assert int(sol.num_levels_solved) == expected
     # gradients stay finite too
     g = jax.grad(lambda lv: jnp.sum(qpjax.solve_hierarchy(lv, ineq, options=OPTIONS["nullspace"]).x))(levels)
     assert all(np.all(np.isfinite(np.asarray(a))) for a in jax.tree.leaves(g))
 
 
 # --- weights and levels --------------------------------------------------------------
+
 
 def test_weights_trade_off_within_a_level_and_not_across():
     rng = np.random.default_rng(3)
@@ -157,8 +166,11 @@ def test_weights_trade_off_within_a_level_and_not_across():
     w1, w2 = 5.0, 0.2
     f = jax.jit(lambda lv: qpjax.solve_hierarchy(lv, options=qpjax.SolverOptions(regularization=1e-12)))
     same = f([[qpjax.LeastSquares(A1, b1, w1), qpjax.LeastSquares(A2, b2, w2)]])
-    expected = np.linalg.lstsq(np.vstack([np.sqrt(w1) * A1, np.sqrt(w2) * A2]),
-                               np.concatenate([np.sqrt(w1) * b1, np.sqrt(w2) * b2]), rcond=None)[0]
+    expected = np.linalg.lstsq(
+        np.vstack([np.sqrt(w1) * A1, np.sqrt(w2) * A2]),
+        np.concatenate([np.sqrt(w1) * b1, np.sqrt(w2) * b2]),
+        rcond=None,
+    )[0]
     np.testing.assert_allclose(same.x, expected, atol=1e-8)
     # two levels: lexicographic, whatever the weights
     lex_ref, _ = reference_hierarchy([[qpjax.LeastSquares(A1, b1)], [qpjax.LeastSquares(A2, b2)]], eps=1e-12)
@@ -179,7 +191,7 @@ def test_priority_gaps_are_four_ordered_levels():
     assert [lv[0] for lv in levels] == [tasks[p] for p in (0, 1, 10, 50, 99)]
     sol = jax.jit(qpjax.solve_hierarchy)(levels)
     ref, ok = reference_hierarchy([[tasks[p]] for p in (0, 1, 10, 50, 99)])
-    assert int(sol.levels_solved) == 5
+    assert int(sol.num_levels_solved) == 5
     np.testing.assert_allclose(sol.x, ref[-1], atol=1e-6)
 
 
@@ -202,8 +214,9 @@ def test_bad_input_errors():
     with pytest.raises(ValueError, match="b has shape"):
         qpjax.solve_hierarchy([qpjax.LeastSquares(np.eye(n), np.zeros(n + 1))])
     with pytest.raises(ValueError, match="disagree on the number of variables"):
-        qpjax.solve_hierarchy([qpjax.LeastSquares(np.eye(n), np.zeros(n))],
-                              [qpjax.Inequality(np.eye(n + 1), np.ones(n + 1))])
+        qpjax.solve_hierarchy(
+            [qpjax.LeastSquares(np.eye(n), np.zeros(n))], [qpjax.Inequality(np.eye(n + 1), np.ones(n + 1))]
+        )
     with pytest.raises(TypeError, match="expected LeastSquares"):
         qpjax.solve_hierarchy([[np.eye(n)]])
     with pytest.raises(ValueError, match="iterations"):
@@ -219,6 +232,7 @@ def test_negative_traced_weight_is_not_solved():
 
 
 # --- batching, compilation, gradients ------------------------------------------------
+
 
 @pytest.mark.slow
 def test_vmap_equals_loop_and_no_recompile():
@@ -255,10 +269,12 @@ def _fd_check(fun, args, eps=1e-4, rtol=0.05):
         g = np.asarray(g)
         assert np.all(np.isfinite(g))
         direction = rng.normal(size=leaf.shape)
+
         def at(t):
             new = list(leaves)
             new[li] = leaf + t * direction
             return float(fun(jax.tree.unflatten(tree, new)))
+
         fd = (at(eps) - at(-eps)) / (2 * eps)
         an = float(np.sum(g * direction))
         assert abs(fd - an) <= rtol * max(abs(fd), 1e-3), (li, fd, an)
@@ -270,11 +286,18 @@ def test_gradients_match_finite_differences(method):
     n = 5
     r = rng.normal(size=n)
     args = dict(
-        A0=rng.normal(size=(2, n)), b0=rng.normal(size=2), w0=np.array(1.5),
-        A1=rng.normal(size=(3, n)), b1=rng.normal(size=3), w1=rng.uniform(0.5, 2, 3),
-        A2=np.eye(n) + 0.1 * rng.normal(size=(n, n)), b2=rng.normal(size=n),
-        G=np.vstack([np.eye(n), -np.eye(n)]), h=np.full(2 * n, 0.6),
-        C=rng.normal(size=(1, n)), d=np.array([0.1]),
+        A0=rng.normal(size=(2, n)),
+        b0=rng.normal(size=2),
+        w0=np.array(1.5),
+        A1=rng.normal(size=(3, n)),
+        b1=rng.normal(size=3),
+        w1=rng.uniform(0.5, 2, 3),
+        A2=np.eye(n) + 0.1 * rng.normal(size=(n, n)),
+        b2=rng.normal(size=n),
+        G=np.vstack([np.eye(n), -np.eye(n)]),
+        h=np.full(2 * n, 0.6),
+        C=rng.normal(size=(1, n)),
+        d=np.array([0.1]),
     )
     # one bound clearly active, the others clearly inactive (smooth case)
     args["h"][0] = 0.05
@@ -282,11 +305,14 @@ def test_gradients_match_finite_differences(method):
     opts = qpjax.SolverOptions(method=method, iterations=30)
 
     def fun(a):
-        levels = [[qpjax.LeastSquares(a["A0"], a["b0"], a["w0"])],
-                  [qpjax.LeastSquares(a["A1"], a["b1"], a["w1"])],
-                  [qpjax.LeastSquares(a["A2"], a["b2"])]]
-        sol = qpjax.solve_hierarchy(levels, [qpjax.Inequality(a["G"], a["h"])],
-                                    [qpjax.Equality(a["C"], a["d"])], options=opts)
+        levels = [
+            [qpjax.LeastSquares(a["A0"], a["b0"], a["w0"])],
+            [qpjax.LeastSquares(a["A1"], a["b1"], a["w1"])],
+            [qpjax.LeastSquares(a["A2"], a["b2"])],
+        ]
+        sol = qpjax.solve_hierarchy(
+            levels, [qpjax.Inequality(a["G"], a["h"])], [qpjax.Equality(a["C"], a["d"])], options=opts
+        )
         return jnp.dot(sol.x, r)
 
     sol_status = jax.jit(lambda a: fun(a))(args)
@@ -301,11 +327,13 @@ def test_tolerance_mode_reports_convergence():
     ref, _ = reference_hierarchy(levels, ineq, eq)
     # 1e-8: a lower level's cost amplifies the residual error left in a higher level
     # through the active bounds (here, at 1e-6, a 2e-6 excess at level 0 moved level 1's cost by 4e-4)
-    tol = jax.jit(lambda lv, iq, e: qpjax.solve_hierarchy(lv, iq, e, options=qpjax.SolverOptions(
-        tolerance=1e-8, iterations=80)))(levels, ineq, eq)
+    tol = jax.jit(
+        lambda lv, iq, e: qpjax.solve_hierarchy(lv, iq, e, options=qpjax.SolverOptions(tolerance=1e-8, iterations=80))
+    )(levels, ineq, eq)
     assert bool(np.all(tol.converged)) and int(tol.status) == qpjax.Status.SOLUTION_FOUND
     c_ref = qpjax.level_costs(levels, ref[-1])
     np.testing.assert_allclose(qpjax.level_costs(levels, tol.x), c_ref, rtol=1e-4, atol=1e-4)
-    few = jax.jit(lambda lv, iq, e: qpjax.solve_hierarchy(lv, iq, e, options=qpjax.SolverOptions(
-        iterations=2)))(levels, ineq, eq)
+    few = jax.jit(lambda lv, iq, e: qpjax.solve_hierarchy(lv, iq, e, options=qpjax.SolverOptions(iterations=2)))(
+        levels, ineq, eq
+    )
     assert not bool(np.all(few.converged)) and int(few.status) != qpjax.Status.SOLUTION_FOUND

@@ -15,7 +15,6 @@ import qpjax
 from qpjax.solver import ipm, linalg, nullspace
 from qpjax.solver.qp import solve_qp
 
-
 N, P, B = 5, 12, 6
 
 
@@ -26,8 +25,10 @@ def random_qps(seed=0, n=N, p=P, batch=B):
     Q = np.einsum("bki,bkj->bij", A, A) + 0.1 * np.eye(n)
     q = 3.0 * rng.normal(size=(batch, n))
     eye = np.eye(n)
-    G = np.concatenate([np.broadcast_to(np.concatenate([eye, -eye]), (batch, 2 * n, n)),
-                        rng.normal(size=(batch, p - 2 * n, n))], axis=1)
+    G = np.concatenate(
+        [np.broadcast_to(np.concatenate([eye, -eye]), (batch, 2 * n, n)), rng.normal(size=(batch, p - 2 * n, n))],
+        axis=1,
+    )
     h = rng.uniform(0.2, 1.0, size=(batch, p))
     return Q, q, G, h
 
@@ -36,8 +37,9 @@ def clarabel_x(Q, q, G, h):
     st = clarabel.DefaultSettings()
     st.verbose = False
     st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = 1e-12
-    sol = clarabel.DefaultSolver(sp.csc_matrix(np.triu(Q)), q, sp.csc_matrix(G), h,
-                                 [clarabel.NonnegativeConeT(len(h))], st).solve()
+    sol = clarabel.DefaultSolver(
+        sp.csc_matrix(np.triu(Q)), q, sp.csc_matrix(G), h, [clarabel.NonnegativeConeT(len(h))], st
+    ).solve()
     return np.asarray(sol.x)
 
 
@@ -58,8 +60,15 @@ def test_solution_matches_clarabel_and_qpax(dtype, tol):
     x = np.asarray(jax.jit(jax.vmap(lambda *a: ipm.solve(*a, 25).x))(*args))
     scale = 1.0 + np.max(np.abs(ref))
     assert np.max(np.abs(x - ref)) / scale < tol
-    x_qpax = np.asarray(jax.jit(jax.vmap(lambda Q, q, G, h: qpax.solve_qp(
-        Q, q, jnp.zeros((0, N), dtype), jnp.zeros((0,), dtype), G, h, solver_tol=0.0, max_iter=25)[0]))(*args))
+    x_qpax = np.asarray(
+        jax.jit(
+            jax.vmap(
+                lambda Q, q, G, h: qpax.solve_qp(
+                    Q, q, jnp.zeros((0, N), dtype), jnp.zeros((0,), dtype), G, h, solver_tol=0.0, max_iter=25
+                )[0]
+            )
+        )(*args)
+    )
     # the same algorithm: agreement with qpax is as good as either's with the reference
     assert np.max(np.abs(x - x_qpax)) / scale < tol
 
@@ -82,8 +91,9 @@ def test_gradient_matches_finite_differences():
     c = rng.normal(size=N)
 
     def f(Q, q, G, h):
-        x = solve_qp(Q, q, G, h, jnp.zeros((0, N)), jnp.zeros((0,)), iterations=30, tolerance=None,
-                     kappa=1e-10, backend="ipm").x
+        x = solve_qp(
+            Q, q, G, h, jnp.zeros((0, N)), jnp.zeros((0,)), iterations=30, tolerance=None, kappa=1e-10, backend="ipm"
+        ).x
         return jnp.dot(c, x)
 
     args = [jnp.asarray(a) for a in (Q, q, G, h)]
@@ -98,8 +108,10 @@ def test_gradient_matches_finite_differences():
             up[i] += eps
             dn[i] -= eps
             lift = lambda v: jnp.asarray(v.reshape(a.shape))  # noqa: E731
-            fd[i] = (f(*[lift(up) if j == k else args[j] for j in range(4)])
-                     - f(*[lift(dn) if j == k else args[j] for j in range(4)])) / (2 * eps)
+            fd[i] = (
+                f(*[lift(up) if j == k else args[j] for j in range(4)])
+                - f(*[lift(dn) if j == k else args[j] for j in range(4)])
+            ) / (2 * eps)
         g = np.asarray(g).ravel()
         assert np.linalg.norm(g - fd) <= 1e-4 * (1.0 + np.linalg.norm(fd)), (k, g, fd)
 
@@ -108,11 +120,15 @@ def test_backends_agree_on_a_hierarchy():
     """The same 2-level hierarchy with bounds, solved with each backend."""
     rng = np.random.default_rng(6)
     n = 6
-    levels = [qpjax.LeastSquares(jnp.asarray(rng.normal(size=(3, n))), jnp.asarray(rng.normal(size=3))),
-              qpjax.LeastSquares(jnp.eye(n), jnp.asarray(rng.normal(size=n)))]
+    levels = [
+        qpjax.LeastSquares(jnp.asarray(rng.normal(size=(3, n))), jnp.asarray(rng.normal(size=3))),
+        qpjax.LeastSquares(jnp.eye(n), jnp.asarray(rng.normal(size=n))),
+    ]
     ineq = [qpjax.Inequality(jnp.concatenate([jnp.eye(n), -jnp.eye(n)]), jnp.full(2 * n, 0.4))]
-    sols = {b: qpjax.solve_hierarchy(levels, ineq, options=qpjax.SolverOptions(iterations=25, backend=b))
-            for b in ("ipm", "qpax")}
+    sols = {
+        b: qpjax.solve_hierarchy(levels, ineq, options=qpjax.SolverOptions(iterations=25, backend=b))
+        for b in ("ipm", "qpax")
+    }
     assert all(int(s.status) == qpjax.Status.SOLUTION_FOUND for s in sols.values())
     np.testing.assert_allclose(sols["ipm"].x, sols["qpax"].x, atol=1e-8)
 

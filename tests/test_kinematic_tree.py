@@ -113,8 +113,7 @@ def test_strict_hierarchy_and_weights_on_the_arm(panda):
     vjoint = rng.normal(size=7)
     J = c_site_jac(panda, c_state(panda, q), "tcp")
     # two levels: the twist is kept exactly whatever the posture task wants
-    c, solve = build(panda, [("twist", T.BodyVelocityTask("tcp"), 0, 1.0),
-                             ("joints", T.JointVelocityTask(), 1, 1.0)])
+    c, solve = build(panda, [("twist", T.BodyVelocityTask("tcp"), 0, 1.0), ("joints", T.JointVelocityTask(), 1, 1.0)])
     p = c.init_params()
     p["twist"] = p["twist"]._replace(target=twist)
     for w in (1e-3, 1.0, 1e3):
@@ -126,15 +125,15 @@ def test_strict_hierarchy_and_weights_on_the_arm(panda):
         expected = np.linalg.pinv(J) @ twist + N @ vjoint
         np.testing.assert_allclose(v, expected, atol=1e-5)
     # one level: weighted trade-off
-    c1, solve1 = build(panda, [("twist", T.BodyVelocityTask("tcp"), 0, 1.0),
-                               ("joints", T.JointVelocityTask(), 0, 1.0)])
+    c1, solve1 = build(panda, [("twist", T.BodyVelocityTask("tcp"), 0, 1.0), ("joints", T.JointVelocityTask(), 0, 1.0)])
     p1 = c1.init_params()
     p1["twist"] = p1["twist"]._replace(target=twist)
     for w in (0.1, 10.0):
         p1["joints"] = p1["joints"]._replace(target=vjoint, weight=w)
         v = np.asarray(solve1(p1, c1.make_data(q)).joint_velocity)
-        expected = np.linalg.lstsq(np.vstack([J, np.sqrt(w) * np.eye(7)]),
-                                   np.concatenate([twist, np.sqrt(w) * vjoint]), rcond=None)[0]
+        expected = np.linalg.lstsq(
+            np.vstack([J, np.sqrt(w) * np.eye(7)]), np.concatenate([twist, np.sqrt(w) * vjoint]), rcond=None
+        )[0]
         np.testing.assert_allclose(v, expected, atol=1e-6)
 
 
@@ -143,11 +142,20 @@ def closed_loop(panda):
     """Panda, pose at level 0, posture at level 1, joint position, velocity and force
     limits, force output with bias, simulated by mjx.step with dt = the physics step."""
     dt = float(panda.opt.timestep)
-    c, _ = build(panda, [("reach", T.BodyPoseTask("tcp"), 0, 1.0), ("posture", T.JointPositionTask(), 1, 1.0)],
-                 [("position", C.JointPositionConstraint()), ("velocity", C.JointVelocityConstraint()),
-                  ("force", C.JointForceConstraint())],
-                 dt=dt, velocity_output=True, force_output=True, include_bias_force_in_command=True,
-                 options=qpjax.SolverOptions())
+    c, _ = build(
+        panda,
+        [("reach", T.BodyPoseTask("tcp"), 0, 1.0), ("posture", T.JointPositionTask(), 1, 1.0)],
+        [
+            ("position", C.JointPositionConstraint()),
+            ("velocity", C.JointVelocityConstraint()),
+            ("force", C.JointForceConstraint()),
+        ],
+        dt=dt,
+        velocity_output=True,
+        force_output=True,
+        include_bias_force_in_command=True,
+        options=qpjax.SolverOptions(),
+    )
     mm = c.mjx_model
     tcp = c.frames.index(c.ctx.frames["tcp"])
 
@@ -156,8 +164,8 @@ def closed_loop(panda):
         cmd = c.solve(p, d)
         kin = c.kinematics(d)
         d = mjx.step(mm, d.replace(ctrl=cmd.joint_force))
-        pos_err = jnp.linalg.norm(p["reach"].position - kin.pos[tcp])
-        R_star = qpjax.rotation.quaternion_to_matrix(p["reach"].orientation)
+        pos_err = jnp.linalg.norm(p["reach"].position_target - kin.pos[tcp])
+        R_star = qpjax.rotation.quaternion_to_matrix(p["reach"].orientation_target)
         rot_err = jnp.linalg.norm(qpjax.rotation.log(R_star @ kin.rot[tcp].T))
         return (d, p), (pos_err, rot_err, d.qpos, d.qvel, cmd.status, cmd.joint_force)
 
@@ -171,12 +179,12 @@ def test_closed_loop_pose_converges(panda, closed_loop):
     p = c.init_params()
     d0 = c_state(panda, panda.key_qpos[0])
     tcp = mujoco.mj_name2id(panda, mujoco.mjtObj.mjOBJ_SITE, "tcp")
-    p["reach"] = p["reach"]._replace(position=d0.site_xpos[tcp] + np.array([0.08, -0.05, 0.06]))
+    p["reach"] = p["reach"]._replace(position_target=d0.site_xpos[tcp] + np.array([0.08, -0.05, 0.06]))
     quat = np.zeros(4)
     R0 = d0.site_xmat[tcp].reshape(3, 3)
     Rz = np.array([[np.cos(0.3), -np.sin(0.3), 0], [np.sin(0.3), np.cos(0.3), 0], [0, 0, 1]])
     mujoco.mju_mat2Quat(quat, (Rz @ R0).reshape(-1))
-    p["reach"] = p["reach"]._replace(orientation=quat)
+    p["reach"] = p["reach"]._replace(orientation_target=quat)
     p["posture"] = p["posture"]._replace(target=panda.key_qpos[0])
     p = jax.tree.map(jnp.asarray, p)  # same types as the other scenario: one compilation
     pos_err, rot_err, qpos, qvel, status, force = map(np.asarray, run(c.make_data(panda.key_qpos[0]), p))
@@ -194,7 +202,7 @@ def test_closed_loop_limits_hold(panda, closed_loop):
     """An unreachable pose and a posture beyond the joint limits: every limit holds."""
     c, run = closed_loop
     p = c.init_params()
-    p["reach"] = p["reach"]._replace(position=np.array([1.5, 0.8, 1.2]), position_gain=np.asarray(50.0))
+    p["reach"] = p["reach"]._replace(position_target=np.array([1.5, 0.8, 1.2]), position_gain=np.asarray(50.0))
     p["posture"] = p["posture"]._replace(target=panda.jnt_range[:, 1] + 1.0, gain=np.asarray(50.0))
     p = jax.tree.map(jnp.asarray, p)  # the same types as the pose scenario: no second compilation
     pos_err, rot_err, qpos, qvel, status, force = map(np.asarray, run(c.make_data(panda.key_qpos[0]), p))
@@ -213,8 +221,13 @@ def test_force_output_from_velocity_and_velocity_from_force(arm3):
     M, b = c_mass(arm3, d), d.qfrc_bias.copy()
     dt = 0.01
     for bias in (True, False):
-        c, solve = build(arm3, [("joints", T.JointVelocityTask(), 0, 1.0)], dt=dt, force_output=True,
-                         include_bias_force_in_command=bias)
+        c, solve = build(
+            arm3,
+            [("joints", T.JointVelocityTask(), 0, 1.0)],
+            dt=dt,
+            force_output=True,
+            include_bias_force_in_command=bias,
+        )
         p = c.init_params()
         p["joints"] = p["joints"]._replace(target=np.array([0.3, -0.2, 0.1]))
         cmd = solve(p, c.make_data(q, qd))
@@ -222,8 +235,9 @@ def test_force_output_from_velocity_and_velocity_from_force(arm3):
         np.testing.assert_allclose(v, [0.3, -0.2, 0.1], atol=1e-7)
         np.testing.assert_allclose(cmd.joint_force, M @ (v - qd) / dt + (b if bias else 0), atol=1e-7)
     # only joint_force: the velocity output comes from the dynamics
-    c, solve = build(arm3, [("torque", T.JointForceTask(), 0, 1.0)], dt=dt, force_output=True,
-                     include_bias_force_in_command=True)
+    c, solve = build(
+        arm3, [("torque", T.JointForceTask(), 0, 1.0)], dt=dt, force_output=True, include_bias_force_in_command=True
+    )
     p = c.init_params()
     p["torque"] = p["torque"]._replace(target=np.array([1.0, -2.0, 0.5]))
     cmd = solve(p, c.make_data(q, qd))
@@ -238,8 +252,13 @@ def test_force_limits_include_bias(arm3):
     d = c_state(arm3, q, qd)
     M, b = c_mass(arm3, d), d.qfrc_bias.copy()
     dt = 0.01
-    c, solve = build(arm3, [("joints", T.JointVelocityTask(), 0, 1.0)], [("force", C.JointForceConstraint())],
-                     dt=dt, force_output=True)
+    c, solve = build(
+        arm3,
+        [("joints", T.JointVelocityTask(), 0, 1.0)],
+        [("force", C.JointForceConstraint())],
+        dt=dt,
+        force_output=True,
+    )
     p = c.init_params()
     p["joints"] = p["joints"]._replace(target=np.array([5.0, 5.0, -5.0]))  # far too fast for the torques
     cmd = solve(p, c.make_data(q, qd))
@@ -254,8 +273,11 @@ def test_force_limits_include_bias(arm3):
 
 @pytest.mark.slow
 def test_batched_equals_loop_and_gradient_matches_fd(arm3):
-    c, solve = build(arm3, [("reach", T.BodyPositionTask("tip"), 0, 1.0), ("posture", T.JointPositionTask(), 1, 0.1)],
-                     [("velocity", C.JointVelocityConstraint())])
+    c, solve = build(
+        arm3,
+        [("reach", T.BodyPositionTask("tip"), 0, 1.0), ("posture", T.JointPositionTask(), 1, 0.1)],
+        [("velocity", C.JointVelocityConstraint())],
+    )
     rng = np.random.default_rng(4)
     B = 64
     qs = rng.uniform(-1, 1, size=(B, 3))
@@ -289,22 +311,26 @@ def test_batched_equals_loop_and_gradient_matches_fd(arm3):
     fd_gain = (f((x0[0] + eps, x0[1])) - f((x0[0] - eps, x0[1]))) / (2 * eps)
     np.testing.assert_allclose(g[0], fd_gain, rtol=0.05)
     for k in range(3):
-        e = np.zeros(3); e[k] = eps
+        e = np.zeros(3)
+        e[k] = eps
         fd = (f((x0[0], x0[1] + e)) - f((x0[0], x0[1] - e))) / (2 * eps)
         np.testing.assert_allclose(g[1][k], fd, rtol=0.05, atol=1e-8)
 
 
 def test_singular_unreachable_and_nan_targets_never_nan(arm3):
-    c, solve = build(arm3, [("reach", T.BodyPoseTask("tip"), 0, 1.0), ("posture", T.JointPositionTask(), 1, 1.0)],
-                     [("velocity", C.JointVelocityConstraint()), ("position", C.JointPositionConstraint())])
+    c, solve = build(
+        arm3,
+        [("reach", T.BodyPoseTask("tip"), 0, 1.0), ("posture", T.JointPositionTask(), 1, 1.0)],
+        [("velocity", C.JointVelocityConstraint()), ("position", C.JointPositionConstraint())],
+    )
     p = c.init_params()
     stretched = np.zeros(3)  # shoulder and elbow aligned: a singular configuration
-    p["reach"] = p["reach"]._replace(position=np.array([3.0, 2.0, 1.0]))  # out of reach
+    p["reach"] = p["reach"]._replace(position_target=np.array([3.0, 2.0, 1.0]))  # out of reach
     cmd = solve(p, c.make_data(stretched))
     assert np.all(np.isfinite(cmd.joint_velocity))
     assert int(cmd.status) == qpjax.Status.SOLUTION_FOUND
     assert np.all(np.abs(cmd.joint_velocity) <= np.array([2.0, 2.0, 2.5]) + 1e-6)
-    p["reach"] = p["reach"]._replace(position=np.array([np.nan, 0.0, 0.3]))
+    p["reach"] = p["reach"]._replace(position_target=np.array([np.nan, 0.0, 0.3]))
     cmd = solve(p, c.make_data(stretched))
     assert int(cmd.status) == qpjax.Status.NO_SOLUTION
     np.testing.assert_array_equal(cmd.joint_velocity, 0.0)  # the safe command
@@ -318,14 +344,15 @@ def test_singular_unreachable_and_nan_targets_never_nan(arm3):
 
 def test_bad_input_is_rejected_early(arm3):
     ctrl = qpjax.KinematicTreeController(arm3, dt=0.01)
-    with pytest.raises(ValueError, match="unknown body or site 'hand'.*bodies: .*link3"):
+    with pytest.raises(qpjax.errors.ModelError, match="unknown body or site 'hand'.*bodies: .*link3"):
         ctrl.add_task("reach", T.BodyPoseTask("hand"))
     with pytest.raises(ValueError, match="not a controlled joint.*yaw, shoulder, elbow"):
         ctrl.add_task("j", T.JointPositionTask(joints=["knee"]))
     with pytest.raises(ValueError, match="weight must be finite and >= 0"):
         ctrl.add_task("reach", T.BodyPositionTask("tip"), weight=-1.0)
-    with pytest.raises(ValueError, match="priority must be >= 0"):
-        ctrl.add_task("reach", T.BodyPositionTask("tip"), priority=-1)
+    for bad in (-1, 1.5, True):  # a level is an int >= 0
+        with pytest.raises(qpjax.errors.ConfigurationError, match="priority must be an int >= 0"):
+            ctrl.add_task("reach", T.BodyPositionTask("tip"), priority=bad)
     ctrl.add_task("reach", T.BodyPositionTask("tip"))
     with pytest.raises(ValueError, match="duplicate name 'reach'"):
         ctrl.add_constraint("reach", C.JointVelocityConstraint())
@@ -335,14 +362,17 @@ def test_bad_input_is_rejected_early(arm3):
         qpjax.KinematicTreeController(arm3, dt=0.0)
     c = ctrl.build()
     p = c.init_params()
+    with pytest.raises(qpjax.errors.ConfigurationError, match="no field 'position'; its fields: target, feedforward"):
+        p["reach"]._replace(position=jnp.zeros(3))
     p["reach"] = p["reach"]._replace(target=jnp.zeros(6))
-    with pytest.raises(ValueError, match=r"params\['reach'\].target has shape \(6,\); expected \(3,\)"):
+    with pytest.raises(qpjax.errors.ShapeError, match=r"params\['reach'\].target has shape \(6,\); expected \(3,\)"):
         c.solve(p, c.make_data())
     with pytest.raises(RuntimeError, match="built"):
         ctrl.add_task("more", T.JointVelocityTask())
     # joint_force is impossible without actuators
     bare = mujoco.MjModel.from_xml_string(
-        "<mujoco><worldbody><body><joint name='j' axis='0 0 1'/><geom size='0.1'/></body></worldbody></mujoco>")
+        "<mujoco><worldbody><body><joint name='j' axis='0 0 1'/><geom size='0.1'/></body></worldbody></mujoco>"
+    )
     ctrl = qpjax.KinematicTreeController(bare, dt=0.01)
     with pytest.raises(ValueError, match="joint_force, which is impossible here: joints j have no actuator"):
         ctrl.add_task("f", T.JointForceTask())

@@ -19,8 +19,11 @@ def panda():
     frames = tuple(kinematics.frame(m, f) for f in FRAMES)
     dofs, qpos_idx = kinematics.joint_dofs(m, None)
     mm = mjx.put_model(m)
-    fn = jax.jit(lambda qpos, qvel: kinematics.compute(
-        mm, mjx.make_data(mm).replace(qpos=qpos, qvel=qvel), frames, tuple(dofs), tuple(qpos_idx)))
+    fn = jax.jit(
+        lambda qpos, qvel: kinematics.compute(
+            mm, mjx.make_data(mm).replace(qpos=qpos, qvel=qvel), frames, tuple(dofs), tuple(qpos_idx)
+        )
+    )
     return m, frames, fn
 
 
@@ -87,7 +90,9 @@ def test_root_and_reference_jacobian(panda):
     kin = fn(qpos, np.zeros(m.nv))
     body, root, ref = FRAMES.index("tcp"), FRAMES.index("link3"), FRAMES.index("link7")
     J = np.asarray(body_jacobian(State(kin, 0.01), body, root, ref))
-    d = mujoco.MjData(m); d.qpos[:] = qpos; mujoco.mj_forward(m, d)
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos
+    mujoco.mj_forward(m, d)
     p_b = d.site_xpos[frames[body].id]
     jb, jr = [np.zeros((3, m.nv)) for _ in range(2)], [np.zeros((3, m.nv)) for _ in range(2)]
     mujoco.mj_jac(m, d, jb[0], jb[1], p_b, frames[body].body)

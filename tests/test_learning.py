@@ -1,13 +1,13 @@
 """The learning pipelines: a tiny brax PPO run through the QP action layer, and
 the differentiable-tuning gradient against central finite differences."""
 
-import pytest
 import sys
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "examples"))
@@ -20,8 +20,9 @@ pytestmark = pytest.mark.slow  # compile-heavy: the full suite only (`pytest -m 
 
 
 def test_tiny_ppo_through_the_action_layer_runs():
-    record = training.train("AUVStationKeepingWrench", "tiny", seed=0, env_kwargs={"episode_seconds": 0.2},
-                            progress=False)
+    record = training.train(
+        "AUVStationKeepingWrench", "tiny", seed=0, env_kwargs={"episode_seconds": 0.2}, progress=False
+    )
     # one evaluation, after training (brax compiles its evaluator a second time for
     # the initial eval's parameters, ~40 s on CI's CPU, so the tiny config skips it)
     assert len(record["curve"]) == 1
@@ -38,8 +39,7 @@ def test_tuning_gradient_matches_finite_differences():
     cost, grad = value_and_grad(theta)
     assert np.isfinite(float(cost))
     h = 1e-4
-    fd = np.array([(value_and_grad(theta + h * e)[0] - value_and_grad(theta - h * e)[0]) / (2 * h)
-                   for e in jnp.eye(4)])
+    fd = np.array([(value_and_grad(theta + h * e)[0] - value_and_grad(theta - h * e)[0]) / (2 * h) for e in jnp.eye(4)])
     grad = np.asarray(grad)
     # gain and feed-forward move the tip; posture acts in a null space the 3-row task leaves empty
     assert abs(fd[0]) > 0.1 and abs(fd[3]) > 0.1

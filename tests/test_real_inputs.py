@@ -35,7 +35,7 @@ def _check_against_reference(H, sol, tol, i):
     costs level by level (lexicographic, ``tol``) and no constraint violated."""
     hi = jax.tree.map(lambda a: np.asarray(a[i]), H)
     xs, ok = reference_hierarchy(hi.levels, hi.inequalities, hi.equalities)
-    k = int(sol.levels_solved[i])
+    k = int(sol.num_levels_solved[i])
     assert all(ok[:k]), f"problem {i}: qpjax solved {k} levels, the reference {ok}"
     if k == 0:
         return
@@ -51,6 +51,7 @@ def _check_against_reference(H, sol, tol, i):
 
 
 # --- servo_arm: the model as users find it -----------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def servo():
@@ -179,6 +180,7 @@ def test_servo_arm_closed_loop_reaches_targets(servo, servo_controller):
 
 # --- saturated levels ------------------------------------------------------------------------------
 
+
 def _panda_3level(iterations=20):
     panda = models.panda()
     ctrl = qpjax.KinematicTreeController(panda, dt=0.01, options=qpjax.SolverOptions(iterations=iterations))
@@ -199,13 +201,18 @@ def panda3():
 def _panda_inputs(panda, c, B, dtype, seed=1, spread=None):
     rng = np.random.default_rng(seed)
     lo, hi = panda.jnt_range[:, 0], panda.jnt_range[:, 1]
-    q = rng.uniform(lo, hi, size=(B, panda.nq)) if spread is None else \
-        np.clip(panda.key_qpos[0] + rng.uniform(-spread, spread, size=(B, panda.nq)), lo + 0.05, hi - 0.05)
+    q = (
+        rng.uniform(lo, hi, size=(B, panda.nq))
+        if spread is None
+        else np.clip(panda.key_qpos[0] + rng.uniform(-spread, spread, size=(B, panda.nq)), lo + 0.05, hi - 0.05)
+    )
     pos = np.stack([_c_jac(panda, rng.uniform(lo, hi), "tcp")[1] for _ in range(B)])
     p = jax.tree.map(lambda a: jnp.broadcast_to(a, (B,) + a.shape), c.init_params(dtype))
-    p["reach"] = p["reach"]._replace(position=jnp.asarray(pos, dtype), position_gain=jnp.full((B,), 10.0, dtype))
-    p["height"] = p["height"]._replace(target=jnp.broadcast_to(jnp.asarray([0, 0, 0.6], dtype), (B, 3)),
-                                       selection=jnp.broadcast_to(jnp.asarray([0, 0, 1.0], dtype), (B, 3)))
+    p["reach"] = p["reach"]._replace(position_target=jnp.asarray(pos, dtype), position_gain=jnp.full((B,), 10.0, dtype))
+    p["height"] = p["height"]._replace(
+        target=jnp.broadcast_to(jnp.asarray([0, 0, 0.6], dtype), (B, 3)),
+        selection=jnp.broadcast_to(jnp.asarray([0, 0, 1.0], dtype), (B, 3)),
+    )
     return p, jax.vmap(c.make_data)(jnp.asarray(q, dtype))
 
 
@@ -236,6 +243,7 @@ def test_saturated_levels_keep_the_levels_below_solvable(panda3):
 
 
 # --- float32 gradients at active bounds ------------------------------------------------------------
+
 
 @pytest.mark.slow
 def test_float32_gradients_at_active_bounds_match_float64(panda3):

@@ -2,11 +2,12 @@
 device count is fixed when jax starts): sharded results equal unsharded ones and
 the batch stays split through a jitted solve and a jitted env step."""
 
-import pytest
 import os
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 pytestmark = pytest.mark.slow  # compile-heavy: the full suite only (`pytest -m "not slow"` skips it)
 

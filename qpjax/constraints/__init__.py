@@ -2,12 +2,22 @@
 
 from qpjax.constraints.base import Constraint, ConstraintRows
 from qpjax.constraints.body import BodyVelocityConstraint
+from qpjax.constraints.joint import (
+    JointAccelerationConstraint,
+    JointForceConstraint,
+    JointPositionConstraint,
+    JointVelocityConstraint,
+)
 from qpjax.constraints.thrust import ThrustLimitConstraint, ThrustRateConstraint
-from qpjax.constraints.joint import (JointAccelerationConstraint, JointForceConstraint, JointPositionConstraint,
-                                     JointVelocityConstraint)
 
 __all__ = [
-    "BodyVelocityConstraint", "Constraint", "ConstraintRows", "JointAccelerationConstraint",
-    "JointForceConstraint", "JointPositionConstraint", "JointVelocityConstraint", "ThrustLimitConstraint",
+    "BodyVelocityConstraint",
+    "Constraint",
+    "ConstraintRows",
+    "JointAccelerationConstraint",
+    "JointForceConstraint",
+    "JointPositionConstraint",
+    "JointVelocityConstraint",
+    "ThrustLimitConstraint",
     "ThrustRateConstraint",
 ]

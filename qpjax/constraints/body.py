@@ -8,10 +8,13 @@ import numpy as np
 
 from qpjax.constraints.base import Constraint, ConstraintRows
 from qpjax.context import State, body_jacobian
+from qpjax.errors import ShapeError
+from qpjax.params import params_type
 from qpjax.variables import JOINT_VELOCITY
 
 
-class BodyVelocityParams(NamedTuple):
+@params_type
+class BodyVelocityLimitParams(NamedTuple):
     maximum: jax.Array  # (6,) |twist| bound, in the reference frame
 
 
@@ -25,12 +28,13 @@ class BodyVelocityConstraint(Constraint):
     def bind(self, ctx):
         self._body, self._world, self._ref = ctx.frame(self.frame), ctx.frame("world"), ctx.frame(self.reference)
         if np.shape(self.max_velocity) not in ((), (6,)):
-            raise ValueError(f"max_velocity must be a scalar or (6,), got shape {np.shape(self.max_velocity)}")
+            raise ShapeError(f"max_velocity must be a scalar or (6,), got shape {np.shape(self.max_velocity)}")
 
     def default_params(self, ctx):
-        return BodyVelocityParams(np.asarray(self.max_velocity, np.float64) * np.ones(6))
+        return BodyVelocityLimitParams(np.asarray(self.max_velocity, np.float64) * np.ones(6))
 
     def rows(self, params, state: State):
         J = body_jacobian(state, self._body, self._world, self._ref)
-        return ConstraintRows({JOINT_VELOCITY: jnp.concatenate([J, -J])},
-                              jnp.concatenate([params.maximum, params.maximum]))
+        return ConstraintRows(
+            {JOINT_VELOCITY: jnp.concatenate([J, -J])}, jnp.concatenate([params.maximum, params.maximum])
+        )

@@ -25,14 +25,18 @@ import numpy as np
 
 from qpjax.constraints.base import Constraint, ConstraintRows
 from qpjax.context import BuildContext, State
+from qpjax.errors import ModelError
+from qpjax.params import params_type
 from qpjax.variables import JOINT_FORCE, JOINT_VELOCITY
 
 
+@params_type
 class JointRangeParams(NamedTuple):
     lower: jax.Array  # (k,)
     upper: jax.Array  # (k,)
 
 
+@params_type
 class JointLimitParams(NamedTuple):
     maximum: jax.Array  # (k,), symmetric: |·| <= maximum
 
@@ -47,9 +51,11 @@ def model_position_limits(ctx: BuildContext, idx):
     lo, hi = [], []
     for j in _joint_ids(ctx, idx):
         if m.jnt_limited[j]:
-            lo.append(m.jnt_range[j, 0]); hi.append(m.jnt_range[j, 1])
+            lo.append(m.jnt_range[j, 0])
+            hi.append(m.jnt_range[j, 1])
         else:
-            lo.append(-np.inf); hi.append(np.inf)
+            lo.append(-np.inf)
+            hi.append(np.inf)
     return np.asarray(lo), np.asarray(hi)
 
 
@@ -59,20 +65,26 @@ def model_velocity_limits(ctx: BuildContext, idx):
     if nid < 0:
         return None
     adr, size = m.numeric_adr[nid], m.numeric_size[nid]
-    data = m.numeric_data[adr:adr + size]
-    hinge_slide = [j for j in range(m.njnt) if m.jnt_type[j] in (int(mujoco.mjtJoint.mjJNT_HINGE),
-                                                                 int(mujoco.mjtJoint.mjJNT_SLIDE))]
+    data = m.numeric_data[adr : adr + size]
+    hinge_slide = [
+        j
+        for j in range(m.njnt)
+        if m.jnt_type[j] in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+    ]
     if size != len(hinge_slide):
-        raise ValueError(f"custom numeric 'velocity_limit' has {size} values; the model has "
-                         f"{len(hinge_slide)} hinge/slide joints")
+        raise ModelError(
+            f"custom numeric 'velocity_limit' has {size} values; the model has {len(hinge_slide)} hinge/slide joints"
+        )
     return np.asarray([data[hinge_slide.index(j)] for j in _joint_ids(ctx, idx)])
 
 
 def _is_force_actuator(m: mujoco.MjModel, a: int) -> bool:
     """A direct force actuator (``<motor>``): force = gain × ctrl, no bias, no dynamics."""
-    return (m.actuator_gaintype[a] == int(mujoco.mjtGain.mjGAIN_FIXED)
-            and m.actuator_biastype[a] == int(mujoco.mjtBias.mjBIAS_NONE)
-            and m.actuator_dyntype[a] == int(mujoco.mjtDyn.mjDYN_NONE))
+    return (
+        m.actuator_gaintype[a] == int(mujoco.mjtGain.mjGAIN_FIXED)
+        and m.actuator_biastype[a] == int(mujoco.mjtBias.mjBIAS_NONE)
+        and m.actuator_dyntype[a] == int(mujoco.mjtDyn.mjDYN_NONE)
+    )
 
 
 def actuator_force_range(m: mujoco.MjModel, a: int):
@@ -93,15 +105,21 @@ def model_force_limits(ctx: BuildContext, idx):
     lo, hi = [], []
     for j in _joint_ids(ctx, idx):
         if m.jnt_actfrclimited[j]:
-            lo.append(m.jnt_actfrcrange[j, 0]); hi.append(m.jnt_actfrcrange[j, 1])
+            lo.append(m.jnt_actfrcrange[j, 0])
+            hi.append(m.jnt_actfrcrange[j, 1])
             continue
-        acts = [a for a in range(m.nu) if m.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_JOINT)
-                and m.actuator_trnid[a, 0] == j]
+        acts = [
+            a
+            for a in range(m.nu)
+            if m.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_JOINT) and m.actuator_trnid[a, 0] == j
+        ]
         ranges = [actuator_force_range(m, a) for a in acts]
         if not acts or any(r is None for r in ranges):
-            lo.append(-np.inf); hi.append(np.inf)
+            lo.append(-np.inf)
+            hi.append(np.inf)
             continue
-        lo.append(sum(r[0] for r in ranges)); hi.append(sum(r[1] for r in ranges))
+        lo.append(sum(r[0] for r in ranges))
+        hi.append(sum(r[1] for r in ranges))
     return np.asarray(lo), np.asarray(hi)
 
 
@@ -144,8 +162,10 @@ class JointVelocityConstraint(_JointConstraint):
             return JointLimitParams(np.asarray(self.max_velocity, np.float64) * np.ones(k))
         v = model_velocity_limits(ctx, self._idx)
         if v is None:
-            raise ValueError("JointVelocityConstraint: the model has no velocity limits (custom numeric "
-                             "'velocity_limit'); pass max_velocity=")
+            raise ModelError(
+                "JointVelocityConstraint: the model has no velocity limits (custom numeric "
+                "'velocity_limit'); pass max_velocity="
+            )
         return JointLimitParams(v)
 
     def rows(self, params, state):

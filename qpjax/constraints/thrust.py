@@ -7,14 +7,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from qpjax.constraints.base import Constraint, ConstraintRows
+from qpjax.errors import ModelError
+from qpjax.params import params_type
 from qpjax.variables import JOINT_FORCE
 
 
+@params_type
 class ThrustLimitParams(NamedTuple):
     lower: jax.Array  # (nt,)
     upper: jax.Array  # (nt,)
 
 
+@params_type
 class ThrustRateParams(NamedTuple):
     maximum: jax.Array  # (nt,) per second
 
@@ -30,8 +34,9 @@ class ThrustLimitConstraint(Constraint):
         acts = np.asarray(ctx.actuators)
         if not np.all(m.actuator_ctrllimited[acts]):
             free = [ctx.thrusters[i] for i, a in enumerate(acts) if not m.actuator_ctrllimited[a]]
-            raise ValueError(f"ThrustLimitConstraint: thrusters {', '.join(free)} have no ctrlrange; "
-                             "give them one in the model")
+            raise ModelError(
+                f"ThrustLimitConstraint: thrusters {', '.join(free)} have no ctrlrange; give them one in the model"
+            )
 
     def default_params(self, ctx):
         r = ctx.model.actuator_ctrlrange[np.asarray(ctx.actuators)]
@@ -40,8 +45,9 @@ class ThrustLimitConstraint(Constraint):
     def rows(self, params, state):
         nt = state.kin.B.shape[1]
         eye = jnp.eye(nt, dtype=state.kin.B.dtype)
-        return ConstraintRows({JOINT_FORCE: jnp.concatenate([eye, -eye])},
-                              jnp.concatenate([params.upper, -params.lower]))
+        return ConstraintRows(
+            {JOINT_FORCE: jnp.concatenate([eye, -eye])}, jnp.concatenate([params.upper, -params.lower])
+        )
 
 
 class ThrustRateConstraint(Constraint):

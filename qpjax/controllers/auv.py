@@ -30,21 +30,28 @@ import numpy as np
 from mujoco import mjx
 
 from qpjax import kinematics
-from qpjax.controllers.base import (ControllerBase, as_arrays, check_params, default_params, lower_and_solve,
-                                    make_data, used_variables)
+from qpjax.controllers.base import (
+    ControllerBase,
+    as_arrays,
+    check_params,
+    default_params,
+    lower_and_solve,
+    make_data,
+    used_variables,
+)
+from qpjax.errors import ConfigurationError, ModelError
 from qpjax.solver.linalg import full_precision
 from qpjax.solver.options import SolverOptions
 from qpjax.solver.status import Status
 from qpjax.tasks.body import BodyForceTask, BodyPoseTask, BodyVelocityTask
-from qpjax.tasks.vehicle import (VehicleContext, VehicleForceTask, VehiclePoseTask, VehicleState,
-                                 VehicleVelocityTask)
+from qpjax.tasks.vehicle import VehicleContext, VehicleForceTask, VehiclePoseTask, VehicleState, VehicleVelocityTask
 from qpjax.variables import JOINT_FORCE, Variables
 
 
 class AUVCommand(NamedTuple):
     joint_force: jax.Array  # (nt,) thruster commands
     status: jax.Array
-    levels_solved: jax.Array
+    num_levels_solved: jax.Array
     level_solved: jax.Array
 
 
@@ -65,43 +72,53 @@ class AUVController(ControllerBase):
 
     allowed_variables = (JOINT_FORCE,)
 
-    def __init__(self, model: mujoco.MjModel, vehicle: str, thrusters=None, dt: float = 0.02,
-                 options: SolverOptions = SolverOptions()):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        vehicle: str,
+        thrusters=None,
+        dt: float = 0.02,
+        options: SolverOptions = SolverOptions(),
+    ):
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         if not (isinstance(dt, (int, float)) and dt > 0):
-            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+            raise ConfigurationError(f"dt must be a positive number of seconds, got {dt!r}")
         body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, vehicle)
         if body < 0:
             names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(1, model.nbody)]
-            raise ValueError(f"unknown vehicle body {vehicle!r}; bodies: {', '.join(names)}")
+            raise ModelError(f"unknown vehicle body {vehicle!r}; bodies: {', '.join(names)}")
         jnt = int(model.body_jntadr[body])
         if model.body_jntnum[body] < 1 or model.jnt_type[jnt] != int(mujoco.mjtJoint.mjJNT_FREE):
-            raise ValueError(f"vehicle body {vehicle!r} must have a free joint (a floating base)")
+            raise ModelError(f"vehicle body {vehicle!r} must have a free joint (a floating base)")
         site_acts = _site_actuators(model)
         if thrusters is None:
             acts = site_acts
             if not acts:
-                raise ValueError("the model has no site actuator to use as a thruster")
+                raise ModelError("the model has no site actuator to use as a thruster")
         else:
             acts = []
             for name in thrusters:
                 a = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
                 if a < 0:
                     valid = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in site_acts]
-                    raise ValueError(f"unknown thruster {name!r}; site actuators: {', '.join(valid)}")
+                    raise ModelError(f"unknown thruster {name!r}; site actuators: {', '.join(valid)}")
                 if a not in site_acts:
-                    raise ValueError(f"thruster {name!r} is not a site actuator (a thruster is an actuator "
-                                     "on a site whose z-axis is the thrust direction)")
+                    raise ModelError(
+                        f"thruster {name!r} is not a site actuator (a thruster is an actuator "
+                        "on a site whose z-axis is the thrust direction)"
+                    )
                 acts.append(a)
             if len(set(acts)) != len(acts):
-                raise ValueError(f"duplicate thrusters in {list(thrusters)}")
+                raise ConfigurationError(f"duplicate thrusters in {list(thrusters)}")
         names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in acts)
         gears = np.asarray(model.actuator_gear[acts], np.float64)
         for n, g in zip(names, gears):
             if np.linalg.norm(g[:3]) == 0:
-                raise ValueError(f"thruster {n!r} has a zero thrust axis (gear {g.tolist()}); "
-                                 "use gear='0 0 1 0 0 0' to thrust along the site's z-axis")
+                raise ModelError(
+                    f"thruster {n!r} has a zero thrust axis (gear {g.tolist()}); "
+                    "use gear='0 0 1 0 0 0' to thrust along the site's z-axis"
+                )
         sites = tuple(int(model.actuator_trnid[a, 0]) for a in acts)
         ctx = VehicleContext(model, float(dt), body, int(model.jnt_dofadr[jnt]), names, tuple(acts), sites, gears, {})
         ctx.frame("world")
@@ -112,18 +129,21 @@ class AUVController(ControllerBase):
     def add_task(self, name, task, priority=0, weight=1.0):
         """As :meth:`ControllerBase.add_task`; body tasks of the vehicle are lowered to
         vehicle tasks (module docstring)."""
-        lowered = {BodyForceTask: VehicleForceTask, BodyVelocityTask: VehicleVelocityTask,
-                   BodyPoseTask: VehiclePoseTask}
+        lowered = {
+            BodyForceTask: VehicleForceTask,
+            BodyVelocityTask: VehicleVelocityTask,
+            BodyPoseTask: VehiclePoseTask,
+        }
         if type(task) in lowered:
             if getattr(task, "root", "world") != "world":
-                raise ValueError(f"task {name!r}: the AUV controller takes body tasks with root='world' only")
+                raise ConfigurationError(f"task {name!r}: the AUV controller takes body tasks with root='world' only")
             task = lowered[type(task)](task.frame, task.reference)
         return super().add_task(name, task, priority, weight)
 
     def build(self) -> BuiltAUVController:
         self._check_open()
         if not self.spec.tasks:
-            raise ValueError("add at least one task before build()")
+            raise ConfigurationError("add at least one task before build()")
         self._built = True
         return BuiltAUVController(self, Variables(used_variables(self.spec, (JOINT_FORCE,)), self.ctx.nt))
 
@@ -146,8 +166,9 @@ class BuiltAUVController:
 
     def kinematics(self, data: mjx.Data) -> kinematics.VehicleKinematics:
         c = self.ctx
-        return kinematics.compute_vehicle(self.mjx_model, data, self.frames, c.body, c.dof, c.sites, c.actuators,
-                                          c.gears)
+        return kinematics.compute_vehicle(
+            self.mjx_model, data, self.frames, c.body, c.dof, c.sites, c.actuators, c.gears
+        )
 
     @full_precision
     def solve(self, params: dict, data: mjx.Data) -> AUVCommand:
@@ -157,7 +178,7 @@ class BuiltAUVController:
         params = jax.tree.map(lambda a: jnp.asarray(a, kin.B.dtype), params)
         sol = lower_and_solve(self.spec, self.variables, params, VehicleState(kin, self.ctx.dt), self.options)
         f = jnp.where(sol.status != Status.NO_SOLUTION, self.variables.get(sol.x, JOINT_FORCE), 0.0)
-        return AUVCommand(f, sol.status, sol.levels_solved, sol.level_solved)
+        return AUVCommand(f, sol.status, sol.num_levels_solved, sol.level_solved)
 
     def apply(self, data: mjx.Data, cmd: AUVCommand) -> mjx.Data:
         """``data`` with the thrusters' ``ctrl`` set to the command."""

@@ -15,17 +15,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from qpjax.constraints.base import Constraint
+from qpjax.errors import ConfigurationError, ShapeError
 from qpjax.solver.hierarchy import levels_by_priority, solve_hierarchy
 from qpjax.solver.options import SolverOptions
-from qpjax.priority import Priority
-from qpjax.tasks.base import Task
 from qpjax.solver.terms import Inequality, LeastSquares
+from qpjax.tasks.base import Task
 from qpjax.variables import Variables
 
 
 class TaskEntry(NamedTuple):
     task: Task
-    priority: Priority
+    priority: int  # 0 is the highest; a term's level is priority + its local_priority
 
 
 class ControllerSpec:
@@ -38,9 +38,9 @@ class ControllerSpec:
 
     def check_name(self, name: str):
         if not isinstance(name, str) or not name:
-            raise ValueError(f"a task or constraint name must be a non-empty str, got {name!r}")
+            raise ConfigurationError(f"a task or constraint name must be a non-empty str, got {name!r}")
         if name in self.tasks or name in self.constraints:
-            raise ValueError(f"duplicate name {name!r}: names of tasks and constraints must be unique")
+            raise ConfigurationError(f"duplicate name {name!r}: names of tasks and constraints must be unique")
 
 
 def check_params(defaults: dict, params: dict):
@@ -48,20 +48,21 @@ def check_params(defaults: dict, params: dict):
     ``defaults`` (scalars may be given per row where the default is a scalar)."""
     if set(params) != set(defaults):
         missing, extra = set(defaults) - set(params), set(params) - set(defaults)
-        raise ValueError(f"params keys differ from init_params(): missing {sorted(missing)}, "
-                         f"unknown {sorted(extra)}")
+        raise ConfigurationError(
+            f"params keys differ from init_params(): missing {sorted(missing)}, unknown {sorted(extra)}"
+        )
     for name, default in defaults.items():
         given = params[name]
         if type(given) is not type(default):
-            raise ValueError(f"params[{name!r}] must be a {type(default).__name__}, got {type(given).__name__}")
+            raise ConfigurationError(f"params[{name!r}] must be a {type(default).__name__}, got {type(given).__name__}")
         for field, d_leaf, g_leaf in zip(default._fields, default, given):
             d_leaves, g_leaves = jax.tree.leaves(d_leaf), jax.tree.leaves(g_leaf)
             if len(d_leaves) != len(g_leaves):
-                raise ValueError(f"params[{name!r}].{field} has the wrong structure")
+                raise ShapeError(f"params[{name!r}].{field} has the wrong structure")
             for dl, gl in zip(d_leaves, g_leaves):
                 ds, gs = np.shape(dl), np.shape(gl)
                 if gs != ds and not (ds == () and len(gs) == 1):
-                    raise ValueError(f"params[{name!r}].{field} has shape {gs}; expected {ds}")
+                    raise ShapeError(f"params[{name!r}].{field} has shape {gs}; expected {ds}")
 
 
 class ControllerBase:
@@ -83,8 +84,10 @@ class ControllerBase:
 
     def _check_variable(self, who: str, var: str):
         if var not in self.allowed_variables:
-            raise ValueError(f"{who} needs variable {var!r}, which {type(self).__name__} does not have "
-                             f"(it has {', '.join(self.allowed_variables)})")
+            raise ConfigurationError(
+                f"{who} needs variable {var!r}, which {type(self).__name__} does not have "
+                f"(it has {', '.join(self.allowed_variables)})"
+            )
 
     def add_task(self, name: str, task: Task, priority: int = 0, weight: float = 1.0):
         """Add ``task`` at ``priority`` (0 is the highest; gaps allowed) with ``weight``
@@ -93,10 +96,14 @@ class ControllerBase:
         self.spec.check_name(name)
         if not isinstance(task, Task):
             raise TypeError(f"task {name!r} must be a qpjax.tasks.Task, got {type(task).__name__}")
-        prio = Priority(priority)
+        if isinstance(priority, bool) or not isinstance(priority, (int, np.integer)) or priority < 0:
+            raise ConfigurationError(
+                f"task {name!r}: priority must be an int >= 0 (0 is the highest), got {priority!r}"
+            )
+        prio = int(priority)
         w = np.asarray(weight, np.float64)
         if not np.all(np.isfinite(w)) or np.any(w < 0):
-            raise ValueError(f"task {name!r}: weight must be finite and >= 0, got {weight!r}")
+            raise ConfigurationError(f"task {name!r}: weight must be finite and >= 0, got {weight!r}")
         for var in task.variables:
             self._check_variable(f"task {name!r} ({type(task).__name__})", var)
         task.bind(self.ctx)
@@ -109,8 +116,9 @@ class ControllerBase:
         self._check_open()
         self.spec.check_name(name)
         if not isinstance(constraint, Constraint):
-            raise TypeError(f"constraint {name!r} must be a qpjax.constraints.Constraint, "
-                            f"got {type(constraint).__name__}")
+            raise TypeError(
+                f"constraint {name!r} must be a qpjax.constraints.Constraint, got {type(constraint).__name__}"
+            )
         for var in constraint.variables:
             self._check_variable(f"constraint {name!r} ({type(constraint).__name__})", var)
         constraint.bind(self.ctx)
@@ -140,6 +148,7 @@ def make_data(mjx_model, qpos=None, qvel=None):
     Its floating-point fields take the dtype of ``qpos`` when given (float32
     ``qpos`` gives a float32 state also under ``jax_enable_x64``)."""
     from mujoco import mjx
+
     d = mjx.make_data(mjx_model)
     if qpos is not None:
         qpos = jnp.asarray(qpos)
@@ -178,10 +187,10 @@ def lower(spec: ControllerSpec, variables: Variables, params: dict, state, equal
         for term in entry.task.terms(params[name], state):
             m = term.b.shape[0]
             A = variables.assemble(term.blocks, m, dtype)
-            prio = entry.priority.subtask(term.local_priority).real
+            prio = entry.priority + term.local_priority
             prioritized.append((prio, LeastSquares(A, term.b, term.weight)))
     if not prioritized:
-        raise ValueError("the controller has no task")
+        raise ConfigurationError("the controller has no task")
     inequalities = []
     for name, c in spec.constraints.items():
         rows = c.rows(params[name], state)
@@ -189,10 +198,12 @@ def lower(spec: ControllerSpec, variables: Variables, params: dict, state, equal
     return LoweredHierarchy(levels_by_priority(prioritized), inequalities, tuple(equalities))
 
 
-def lower_and_solve(spec: ControllerSpec, variables: Variables, params: dict, state, options: SolverOptions,
-                    equalities=()):
+def lower_and_solve(
+    spec: ControllerSpec, variables: Variables, params: dict, state, options: SolverOptions, equalities=()
+):
     """Lower every task and constraint and solve the hierarchy (a HierarchySolution)."""
     h = lower(spec, variables, params, state, equalities)
     dtype = state.kin.pos.dtype
-    return solve_hierarchy(h.levels, h.inequalities, h.equalities, options=options,
-                           fallback=jnp.zeros((variables.n,), dtype))
+    return solve_hierarchy(
+        h.levels, h.inequalities, h.equalities, options=options, fallback=jnp.zeros((variables.n,), dtype)
+    )

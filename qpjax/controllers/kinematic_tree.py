@@ -33,11 +33,20 @@ import mujoco
 from mujoco import mjx
 
 from qpjax import kinematics
-from qpjax.solver import linalg
 from qpjax.constraints.joint import JointForceConstraint
 from qpjax.context import BuildContext, State
-from qpjax.controllers.base import (ControllerBase, LoweredHierarchy, as_arrays, check_params, default_params,
-                                    lower, make_data, used_variables)
+from qpjax.controllers.base import (
+    ControllerBase,
+    LoweredHierarchy,
+    as_arrays,
+    check_params,
+    default_params,
+    lower,
+    make_data,
+    used_variables,
+)
+from qpjax.errors import ConfigurationError
+from qpjax.solver import linalg
 from qpjax.solver.hierarchy import solve_hierarchy
 from qpjax.solver.linalg import full_precision
 from qpjax.solver.options import SolverOptions
@@ -52,7 +61,7 @@ class KinematicTreeCommand(NamedTuple):
     joint_velocity: jax.Array | None  # (nc,)
     joint_force: jax.Array | None  # (nc,)
     status: jax.Array  # int32 qpjax.Status
-    levels_solved: jax.Array  # int32
+    num_levels_solved: jax.Array  # int32
     level_solved: jax.Array  # (L,) bool
 
 
@@ -71,15 +80,22 @@ class KinematicTreeController(ControllerBase):
 
     allowed_variables = ORDER
 
-    def __init__(self, model: mujoco.MjModel, dt: float, joints=None, velocity_output: bool = True,
-                 force_output: bool = False, include_bias_force_in_command: bool = True,
-                 options: SolverOptions = SolverOptions()):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        dt: float,
+        joints=None,
+        velocity_output: bool = True,
+        force_output: bool = False,
+        include_bias_force_in_command: bool = True,
+        options: SolverOptions = SolverOptions(),
+    ):
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         if not (isinstance(dt, (int, float)) and dt > 0):
-            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+            raise ConfigurationError(f"dt must be a positive number of seconds, got {dt!r}")
         if not (velocity_output or force_output):
-            raise ValueError("at least one of velocity_output and force_output must be on")
+            raise ConfigurationError("at least one of velocity_output and force_output must be on")
         dofs, qpos_idx = kinematics.joint_dofs(model, joints)
         names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(model.dof_jntid[d])) for d in dofs)
         ctx = BuildContext(model, float(dt), names, tuple(dofs), tuple(qpos_idx))
@@ -92,21 +108,25 @@ class KinematicTreeController(ControllerBase):
         super()._check_variable(who, var)
         if var == JOINT_FORCE:
             m = self.ctx.model
-            actuated = {int(m.actuator_trnid[a, 0]) for a in range(m.nu)
-                        if m.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_JOINT)}
-            missing = [j for j in self.ctx.joints
-                       if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) not in actuated]
+            actuated = {
+                int(m.actuator_trnid[a, 0])
+                for a in range(m.nu)
+                if m.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_JOINT)
+            }
+            missing = [j for j in self.ctx.joints if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) not in actuated]
             if missing:
-                raise ValueError(f"{who} needs joint_force, which is impossible here: joints "
-                                 f"{', '.join(missing)} have no actuator")
+                raise ConfigurationError(
+                    f"{who} needs joint_force, which is impossible here: joints {', '.join(missing)} have no actuator"
+                )
 
     def build(self) -> BuiltKinematicTreeController:
         self._check_open()
         if not self.spec.tasks:
-            raise ValueError("add at least one task before build()")
+            raise ConfigurationError("add at least one task before build()")
         names = used_variables(self.spec, ORDER)
-        if JOINT_FORCE in names and not any(isinstance(c, JointForceConstraint)
-                                            for c in self.spec.constraints.values()):
+        if JOINT_FORCE in names and not any(
+            isinstance(c, JointForceConstraint) for c in self.spec.constraints.values()
+        ):
             self.add_constraint("joint_force_limits", JointForceConstraint())
         self._built = True
         # the QP solves for dt·τ (an impulse): v and dt·τ ~ M v are of one magnitude
@@ -141,8 +161,9 @@ class BuiltKinematicTreeController:
         return make_data(self.mjx_model, qpos, qvel)
 
     def kinematics(self, data: mjx.Data) -> kinematics.Kinematics:
-        return kinematics.compute(self.mjx_model, data, self.frames, self.ctx.dofs, self.ctx.qpos_idx,
-                                  self.need_dynamics)
+        return kinematics.compute(
+            self.mjx_model, data, self.frames, self.ctx.dofs, self.ctx.qpos_idx, self.need_dynamics
+        )
 
     def _lower(self, params: dict, data: mjx.Data):
         check_params(self._defaults, params)
@@ -154,8 +175,9 @@ class BuiltKinematicTreeController:
         equalities = ()
         if JOINT_VELOCITY in var and JOINT_FORCE in var:
             # τ − M v / dt = −M q̇ / dt
-            C = var.assemble({JOINT_VELOCITY: -kin.M / dt, JOINT_FORCE: jnp.eye(var.size, dtype=dtype)},
-                             var.size, dtype)
+            C = var.assemble(
+                {JOINT_VELOCITY: -kin.M / dt, JOINT_FORCE: jnp.eye(var.size, dtype=dtype)}, var.size, dtype
+            )
             equalities = (Equality(C, -kin.M @ kin.qdot / dt),)
         return kin, lower(self.spec, var, params, state, equalities)
 
@@ -171,8 +193,9 @@ class BuiltKinematicTreeController:
         """One control step for one robot; pure (jit, vmap and grad it)."""
         kin, h = self._lower(params, data)
         var, dt = self.variables, self.ctx.dt
-        sol = solve_hierarchy(h.levels, h.inequalities, h.equalities, options=self.options,
-                              fallback=jnp.zeros((var.n,), kin.q.dtype))
+        sol = solve_hierarchy(
+            h.levels, h.inequalities, h.equalities, options=self.options, fallback=jnp.zeros((var.n,), kin.q.dtype)
+        )
         ok = sol.status != Status.NO_SOLUTION
         v = var.get(sol.x, JOINT_VELOCITY) if JOINT_VELOCITY in var else None
         tau = var.get(sol.x, JOINT_FORCE) if JOINT_FORCE in var else None
@@ -190,4 +213,4 @@ class BuiltKinematicTreeController:
             bias = jnp.where(jnp.isfinite(kin.bias), kin.bias, 0.0)
             force = tau + bias if self.include_bias else tau
             force = jnp.where(jnp.isfinite(force), force, 0.0)
-        return KinematicTreeCommand(velocity, force, sol.status, sol.levels_solved, sol.level_solved)
+        return KinematicTreeCommand(velocity, force, sol.status, sol.num_levels_solved, sol.level_solved)

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import mujoco
 
+from qpjax.errors import ModelError
+
 MODELS = Path(__file__).resolve().parent
 NAMES = tuple(sorted(p.stem for p in MODELS.glob("*.xml")))
 
@@ -12,7 +14,7 @@ NAMES = tuple(sorted(p.stem for p in MODELS.glob("*.xml")))
 def path(name: str) -> Path:
     """Path of a shipped model's MJCF file."""
     if name not in NAMES:
-        raise ValueError(f"unknown model {name!r}; shipped models: {', '.join(NAMES)}")
+        raise ModelError(f"unknown model {name!r}; shipped models: {', '.join(NAMES)}")
     return MODELS / f"{name}.xml"
 
 

@@ -10,5 +10,15 @@ from qpjax.solver.options import SolverOptions
 from qpjax.solver.status import Status
 from qpjax.solver.terms import Equality, Inequality, LeastSquares, Linear
 
-__all__ = ["Equality", "HierarchySolution", "Inequality", "LeastSquares", "Linear", "SolverOptions", "Status",
-           "level_costs", "levels_by_priority", "solve_hierarchy"]
+__all__ = [
+    "Equality",
+    "HierarchySolution",
+    "Inequality",
+    "LeastSquares",
+    "Linear",
+    "SolverOptions",
+    "Status",
+    "level_costs",
+    "levels_by_priority",
+    "solve_hierarchy",
+]

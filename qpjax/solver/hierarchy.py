@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from qpjax.errors import ConfigurationError, ShapeError
 from qpjax.solver import nullspace
 from qpjax.solver.linalg import full_precision
 from qpjax.solver.options import ResolvedOptions, SolverOptions
@@ -45,7 +46,7 @@ class HierarchySolution(NamedTuple):
     Attributes:
         x: ``(n,)`` solution of the last level solved, or the fallback.
         status: ``int32`` :class:`qpjax.Status`.
-        levels_solved: ``int32``, consecutive levels solved from the top.
+        num_levels_solved: ``int32``, consecutive levels solved from the top.
         level_solved: ``(L,) bool``, each level on its own (a level below a failed
             one is computed from the last good solution).
         converged: ``(L,) bool``, each level's KKT residual below the status tolerance.
@@ -55,7 +56,7 @@ class HierarchySolution(NamedTuple):
 
     x: jax.Array
     status: jax.Array
-    levels_solved: jax.Array
+    num_levels_solved: jax.Array
     level_solved: jax.Array
     converged: jax.Array
     residual: jax.Array
@@ -77,8 +78,8 @@ def _split_level(level, index) -> _Level:
     for t in terms:
         if not isinstance(t, _TERMS):
             raise TypeError(
-                f"level {index}: expected LeastSquares, Linear, Inequality or Equality, "
-                f"got {type(t).__name__}")
+                f"level {index}: expected LeastSquares, Linear, Inequality or Equality, got {type(t).__name__}"
+            )
     pick = lambda cls: tuple(t for t in terms if isinstance(t, cls))
     return _Level(pick(LeastSquares), pick(Linear), pick(Inequality), pick(Equality))
 
@@ -94,39 +95,43 @@ def _check(levels: list[_Level], inequalities, equalities):
     ns = set()
     for k, lv in enumerate(levels):
         if lv.linear and k != len(levels) - 1:
-            raise ValueError(
+            raise ConfigurationError(
                 f"level {k}: a Linear cost term is allowed on the lowest level only "
                 f"(level {len(levels) - 1}); a level is frozen for the levels below through "
-                "A x = A x*, which a linear term does not have. Use a LeastSquares term.")
+                "A x = A x*, which a linear term does not have. Use a LeastSquares term."
+            )
         for t in lv.costs:
             m, n = jnp.shape(t.A)
             ns.add(n)
             if jnp.shape(t.b) != (m,):
-                raise ValueError(f"level {k}: LeastSquares b has shape {jnp.shape(t.b)}, "
-                                 f"A has {m} rows: expected ({m},)")
+                raise ShapeError(
+                    f"level {k}: LeastSquares b has shape {jnp.shape(t.b)}, A has {m} rows: expected ({m},)"
+                )
             wshape = jnp.shape(t.weight)
             if wshape not in ((), (m,)):
-                raise ValueError(f"level {k}: weight has shape {wshape}; expected () or ({m},)")
+                raise ShapeError(f"level {k}: weight has shape {wshape}; expected () or ({m},)")
             w = _concrete(t.weight)
             if w is not None and np.any(w < 0):
-                raise ValueError(f"level {k}: negative weight {w}; weights must be >= 0")
+                raise ShapeError(f"level {k}: negative weight {w}; weights must be >= 0")
         for t in lv.linear:
             ns.add(jnp.shape(t.c)[0])
     for where, ineqs, eqs in [("global", inequalities, equalities)] + [
-            (f"level {k}", lv.inequalities, lv.equalities) for k, lv in enumerate(levels)]:
+        (f"level {k}", lv.inequalities, lv.equalities) for k, lv in enumerate(levels)
+    ]:
         for t in ineqs:
             p, n = jnp.shape(t.G)
             ns.add(n)
             if jnp.shape(t.h) != (p,):
-                raise ValueError(f"{where}: Inequality h has shape {jnp.shape(t.h)}; expected ({p},)")
+                raise ShapeError(f"{where}: Inequality h has shape {jnp.shape(t.h)}; expected ({p},)")
         for t in eqs:
             m, n = jnp.shape(t.C)
             ns.add(n)
             if jnp.shape(t.d) != (m,):
-                raise ValueError(f"{where}: Equality d has shape {jnp.shape(t.d)}; expected ({m},)")
+                raise ShapeError(f"{where}: Equality d has shape {jnp.shape(t.d)}; expected ({m},)")
     if len(ns) != 1:
-        raise ValueError(f"terms disagree on the number of variables n: {sorted(ns)}"
-                         if ns else "the hierarchy has no terms")
+        raise ConfigurationError(
+            f"terms disagree on the number of variables n: {sorted(ns)}" if ns else "the hierarchy has no terms"
+        )
     return ns.pop()
 
 
@@ -200,9 +205,12 @@ def _solve_level_nullspace(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq
     slacks of the inequality rows (global rows first)."""
     H, g, valid = _cost_matrices(lv, n, dtype)
     F = _stack([e.C for e in glob_eq] + list(frozen) + [e.C for e in lv.equalities], n, dtype)
-    rhs = _cat([e.d - e.C @ x_prev for e in glob_eq]
-               + [jnp.zeros(A.shape[0], dtype) for A in frozen]
-               + [e.d - e.C @ x_prev for e in lv.equalities], dtype)
+    rhs = _cat(
+        [e.d - e.C @ x_prev for e in glob_eq]
+        + [jnp.zeros(A.shape[0], dtype) for A in frozen]
+        + [e.d - e.C @ x_prev for e in lv.equalities],
+        dtype,
+    )
     # unit rows: the rank tolerance is then per row, whatever the scale of each level
     F_norm = jax.lax.stop_gradient(jnp.sqrt(jnp.sum(F * F, axis=1)))
     F_scale = jnp.where(F_norm > 0, 1.0 / jnp.where(F_norm > 0, F_norm, 1.0), 0.0)
@@ -236,9 +244,20 @@ def _solve_level_nullspace(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq
         G = jnp.where(held[:, None], 0.0, G)
         h = jnp.where(held, 1.0, h)
     C, d = jnp.zeros((0, n), dtype), jnp.zeros((0,), dtype)
-    sol = solve_qp(Q, q, G, h, C, d, iterations=opts.iterations, tolerance=opts.tolerance,
-                   kappa=opts.kappa, proximal=opts.proximal, backend=opts.backend,
-                   rank_tolerance=opts.rank_tolerance)
+    sol = solve_qp(
+        Q,
+        q,
+        G,
+        h,
+        C,
+        d,
+        iterations=opts.iterations,
+        tolerance=opts.tolerance,
+        kappa=opts.kappa,
+        proximal=opts.proximal,
+        backend=opts.backend,
+        rank_tolerance=opts.rank_tolerance,
+    )
     x = x_base + (sol.x if G_map is None else P @ sol.x)
     residual = jnp.maximum(kkt_residual(Q, q, G, h, C, d, sol), eq_res)
     residual = jnp.maximum(residual, row_violation(G_x, h_x, x))
@@ -258,9 +277,20 @@ def _solve_level_band(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq, x_p
     C = _stack([e.C for e in eq], n, dtype)
     d = _cat([e.d for e in eq], dtype)
     Q, g = _normalize_cost(Q, g)
-    sol = solve_qp(Q, g, G, h, C, d, iterations=opts.iterations, tolerance=opts.tolerance,
-                   kappa=opts.kappa, proximal=opts.proximal, backend=opts.backend,
-                   rank_tolerance=opts.rank_tolerance)
+    sol = solve_qp(
+        Q,
+        g,
+        G,
+        h,
+        C,
+        d,
+        iterations=opts.iterations,
+        tolerance=opts.tolerance,
+        kappa=opts.kappa,
+        proximal=opts.proximal,
+        backend=opts.backend,
+        rank_tolerance=opts.rank_tolerance,
+    )
     residual = kkt_residual(Q, g, G, h, C, d, sol)
     return sol.x, residual, valid, sol.z, sol.s
 
@@ -345,14 +375,15 @@ def solve_hierarchy(
         levels = [levels]
     split = [_split_level(lv, k) for k, lv in enumerate(levels)]
     if not split:
-        raise ValueError("solve_hierarchy needs at least one level")
+        raise ConfigurationError("solve_hierarchy needs at least one level")
     inequalities, equalities = tuple(inequalities), tuple(equalities)
     for t in inequalities + equalities:
         if not isinstance(t, (Inequality, Equality)):
             raise TypeError(f"global constraints must be Inequality or Equality, got {type(t).__name__}")
     n = _check(split, inequalities, equalities)
-    arrays = [a for lv in split for t in lv.costs + lv.linear + lv.inequalities + lv.equalities
-              for a in t] + [a for t in inequalities + equalities for a in t]
+    arrays = [a for lv in split for t in lv.costs + lv.linear + lv.inequalities + lv.equalities for a in t] + [
+        a for t in inequalities + equalities for a in t
+    ]
     dtype = jnp.result_type(*arrays, jnp.float32)
     if not jnp.issubdtype(dtype, jnp.floating):
         dtype = jnp.float32
@@ -394,15 +425,18 @@ def solve_hierarchy(
             active_score = _update_active(active_score, z[:p], s[:p], ok, opts)
 
     solved = jnp.stack(solved)
-    levels_solved = jnp.sum(jnp.cumprod(solved.astype(jnp.int32))).astype(jnp.int32)
+    num_levels_solved = jnp.sum(jnp.cumprod(solved.astype(jnp.int32))).astype(jnp.int32)
     x_out = fallback
     for k, xk in enumerate(level_x):
-        x_out = jnp.where(levels_solved > k, xk, x_out)
-    status = jnp.where(levels_solved == len(split), Status.SOLUTION_FOUND,
-                       jnp.where(levels_solved > 0, Status.PARTIAL_SOLUTION_FOUND,
-                                 Status.NO_SOLUTION)).astype(jnp.int32)
-    return HierarchySolution(x_out, status, levels_solved, solved, jnp.stack(converged),
-                             jnp.stack(residuals), jnp.stack(level_x))
+        x_out = jnp.where(num_levels_solved > k, xk, x_out)
+    status = jnp.where(
+        num_levels_solved == len(split),
+        Status.SOLUTION_FOUND,
+        jnp.where(num_levels_solved > 0, Status.PARTIAL_SOLUTION_FOUND, Status.NO_SOLUTION),
+    ).astype(jnp.int32)
+    return HierarchySolution(
+        x_out, status, num_levels_solved, solved, jnp.stack(converged), jnp.stack(residuals), jnp.stack(level_x)
+    )
 
 
 def level_costs(levels: Sequence, x: jax.Array) -> jax.Array:
@@ -429,6 +463,6 @@ def levels_by_priority(prioritized) -> list[list]:
     groups: dict[int, list] = {}
     for priority, term in prioritized:
         if isinstance(priority, bool) or not isinstance(priority, (int, np.integer)) or priority < 0:
-            raise ValueError(f"priority must be an int >= 0, got {priority!r}")
+            raise ConfigurationError(f"priority must be an int >= 0, got {priority!r}")
         groups.setdefault(int(priority), []).append(term)
     return [groups[p] for p in sorted(groups)]

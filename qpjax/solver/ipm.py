@@ -136,7 +136,9 @@ def _step(Q, q, G, h, state: IPMState) -> IPMState:
     alpha_a = jnp.minimum(_max_step(s, ds_a), _max_step(z, dz_a))
     sz = jnp.sum(s * z)
     mu = sz / p
-    sigma = (jnp.sum((s + alpha_a * ds_a) * (z + alpha_a * dz_a)) / jnp.maximum(sz, jnp.finfo(sz.dtype).tiny)) ** SIGMA_POWER
+    sigma = (
+        jnp.sum((s + alpha_a * ds_a) * (z + alpha_a * dz_a)) / jnp.maximum(sz, jnp.finfo(sz.dtype).tiny)
+    ) ** SIGMA_POWER
     sigma = jnp.clip(sigma, 0.0, 1.0)
     # corrector (same factor)
     dx, ds, dz = reduced_solve(G, s, z, w, L, r_x, s * z + ds_a * dz_a - sigma * mu, r_z)
@@ -165,6 +167,7 @@ def solve(Q, q, G, h, iterations: int, tolerance: float | None = None) -> IPMSta
     """
     state = initialize(Q, q, G, h)
     if tolerance is None:
+
         def body(_, carry):
             st, best, best_r = carry
             st = _step(Q, q, G, h, st)

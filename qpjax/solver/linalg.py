@@ -82,7 +82,7 @@ def cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
         y.append((b[i] - _dot(Ls[i][:i], y)) / Ls[i][i])
     x = [None] * n
     for i in reversed(range(n)):
-        x[i] = (y[i] - _dot([Ls[k][i] for k in range(i + 1, n)], x[i + 1:])) / Ls[i][i]
+        x[i] = (y[i] - _dot([Ls[k][i] for k in range(i + 1, n)], x[i + 1 :])) / Ls[i][i]
     return jnp.stack(x)
 
 
@@ -91,8 +91,10 @@ def full_precision(fn):
     GPUs jax's default lets float32 products run in reduced-precision tensor-core
     formats, which wrecks the small, ill-conditioned systems of a QP (measured on
     an H200: 0.1 % of random arm controller solves passed the status check)."""
+
     @functools.wraps(fn)
     def wrapped(*args, **kwargs):
         with jax.default_matmul_precision("highest"):
             return fn(*args, **kwargs)
+
     return wrapped

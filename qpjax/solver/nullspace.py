@@ -91,7 +91,5 @@ def _decompose_jvp(rtol, method, primals, tangents):
     A = pinv @ dF @ P
     dP = -A - A.T
     eye_r = jnp.eye(F.shape[0], dtype=F.dtype)
-    dpinv = (-pinv @ dF @ pinv
-             + pinv @ pinv.T @ dF.T @ (eye_r - F @ pinv)
-             + P @ dF.T @ pinv.T @ pinv)
+    dpinv = -pinv @ dF @ pinv + pinv @ pinv.T @ dF.T @ (eye_r - F @ pinv) + P @ dF.T @ pinv.T @ pinv
     return (pinv, P), (dpinv, dP)

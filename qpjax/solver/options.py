@@ -11,6 +11,8 @@ from typing import Literal
 import jax
 import jax.numpy as jnp
 
+from qpjax.errors import ConfigurationError
+
 Method = Literal["nullspace", "band"]
 
 
@@ -94,19 +96,19 @@ class SolverOptions:
 
     def __post_init__(self):
         if self.method not in ("nullspace", "band"):
-            raise ValueError(f"method must be 'nullspace' or 'band', got {self.method!r}")
+            raise ConfigurationError(f"method must be 'nullspace' or 'band', got {self.method!r}")
         if not isinstance(self.iterations, int) or self.iterations < 1:
-            raise ValueError(f"iterations must be a positive int, got {self.iterations!r}")
+            raise ConfigurationError(f"iterations must be a positive int, got {self.iterations!r}")
         if self.backend not in ("ipm", "qpax"):
-            raise ValueError(f"backend must be 'ipm' or 'qpax', got {self.backend!r}")
+            raise ConfigurationError(f"backend must be 'ipm' or 'qpax', got {self.backend!r}")
         if self.gradient not in ("active_set", "relaxed"):
-            raise ValueError(f"gradient must be 'active_set' or 'relaxed', got {self.gradient!r}")
+            raise ConfigurationError(f"gradient must be 'active_set' or 'relaxed', got {self.gradient!r}")
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name in ("method", "iterations", "backend", "gradient", "freeze_active") or v is None:
                 continue
             if not v > 0:
-                raise ValueError(f"{f.name} must be > 0, got {v!r}")
+                raise ConfigurationError(f"{f.name} must be > 0, got {v!r}")
 
     def resolved(self, dtype) -> "ResolvedOptions":
         single = jnp.finfo(dtype).bits <= 32

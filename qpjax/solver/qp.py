@@ -48,8 +48,15 @@ class QPSolution(NamedTuple):
 def _pdip(Q, q, C, d, G, h, iterations, tolerance):
     # solver_tol = 0 never stops early: exactly `iterations` steps per problem.
     x, s, z, y, _, _ = qpax.solve_qp(
-        Q, q, C, d, G, h, backend="e",
-        solver_tol=0.0 if tolerance is None else tolerance, max_iter=iterations,
+        Q,
+        q,
+        C,
+        d,
+        G,
+        h,
+        backend="e",
+        solver_tol=0.0 if tolerance is None else tolerance,
+        max_iter=iterations,
     )
     return QPSolution(x, s, z, y)
 
@@ -84,8 +91,20 @@ def _solve_ineq_fwd(Q, q, C, d, G, h, iterations, tolerance, kappa):
     # Newton steps past that point drift to NaN in float32.
     relax_tol = 1e-11 if jnp.finfo(Q.dtype).bits > 32 else 1e-5
     xr, sr, zr, yr, _, _ = qpax.relax_qp(
-        Q, q, C, d, G, h, sol.x, sol.s, sol.z, sol.y, backend="e",
-        solver_tol=relax_tol, target_kappa=kappa, max_iter=min(iterations, 10),
+        Q,
+        q,
+        C,
+        d,
+        G,
+        h,
+        sol.x,
+        sol.s,
+        sol.z,
+        sol.y,
+        backend="e",
+        solver_tol=relax_tol,
+        target_kappa=kappa,
+        max_iter=min(iterations, 10),
     )
     finite = jnp.all(jnp.isfinite(jnp.concatenate([xr, sr, zr, yr])))
     floor = jnp.sqrt(kappa)
@@ -111,8 +130,9 @@ def _solve_ineq_bwd(iterations, tolerance, kappa, res, cotangent):
     g = cotangent.x
     P_inv_vec, L_H, L_F = factorize_kkt(Q, G, C, sr, zr)
     zeros_p = jnp.zeros(h.shape, g.dtype)
-    dx, _, dlam_t, dnu = solve_kkt_rhs(G, C, sr, zr, P_inv_vec, L_H, L_F, -g, zeros_p, zeros_p,
-                                       jnp.zeros(d.shape, g.dtype))
+    dx, _, dlam_t, dnu = solve_kkt_rhs(
+        G, C, sr, zr, P_inv_vec, L_H, L_F, -g, zeros_p, zeros_p, jnp.zeros(d.shape, g.dtype)
+    )
     dQ = 0.5 * (jnp.outer(dx, xr) + jnp.outer(xr, dx))
     dG = jnp.outer(dlam_t, xr) + jnp.outer(zr, dx)
     dC = jnp.outer(dnu, xr) + jnp.outer(yr, dx)
@@ -202,8 +222,21 @@ def _solve_ipm_bwd(iterations, tolerance, kappa, rank_tolerance, res, cotangent)
 _solve_ipm.defvjp(_solve_ipm_fwd, _solve_ipm_bwd)
 
 
-def solve_qp(Q, q, G, h, C, d, *, iterations: int, tolerance: float | None, kappa: float | None,
-             proximal: float = 0.0, backend: str = "ipm", rank_tolerance: float = 1e-7) -> QPSolution:
+def solve_qp(
+    Q,
+    q,
+    G,
+    h,
+    C,
+    d,
+    *,
+    iterations: int,
+    tolerance: float | None,
+    kappa: float | None,
+    proximal: float = 0.0,
+    backend: str = "ipm",
+    rank_tolerance: float = 1e-7,
+) -> QPSolution:
     """Solve one QP (vmap it for a batch). See the module docstring.
 
     Args:

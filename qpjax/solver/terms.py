@@ -6,7 +6,7 @@ arrays are the static structure of a hierarchy.
 Shapes: ``x`` has ``n`` entries; a term has ``m`` rows.
 """
 
-from typing import NamedTuple, Union
+from typing import NamedTuple
 
 import jax
 
@@ -60,8 +60,3 @@ class Equality(NamedTuple):
 
     C: jax.Array
     d: jax.Array
-
-
-Cost = Union[LeastSquares, Linear]
-Constraint = Union[Inequality, Equality]
-Term = Union[LeastSquares, Linear, Inequality, Equality]

@@ -3,8 +3,8 @@ robot's state, to weighted least-squares rows on the controller's variables.
 
 A task lowers to one or more :class:`TaskTerm`\\ s (one per subtask); each is
 ``weight · ‖S (Σ_var A_var x_var − b)‖²`` with ``S`` the 0/1 row selection, at
-priority ``task priority + local_priority`` (a subtask never rises above its
-parent, :class:`qpjax.Priority`). Targets, gains, weights and selections are
+priority ``task priority + local_priority`` (``local_priority ≥ 0``: a subtask
+never rises above its parent). Targets, gains, weights and selections are
 traced params; which frame, root, reference and joints are static.
 """
 

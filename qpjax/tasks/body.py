@@ -19,16 +19,20 @@ import numpy as np
 
 from qpjax import rotation
 from qpjax.context import BuildContext, State, body_jacobian
+from qpjax.errors import ConfigurationError
+from qpjax.params import params_type
 from qpjax.tasks.base import Task, TaskTerm, selected
 from qpjax.variables import JOINT_FORCE, JOINT_VELOCITY
 
 
+@params_type
 class BodyVelocityParams(NamedTuple):
     target: jax.Array  # (6,) twist [v; ω] in the reference frame
     weight: jax.Array
     selection: jax.Array  # (6,)
 
 
+@params_type
 class BodyPositionParams(NamedTuple):
     target: jax.Array  # (3,) position in the reference frame
     feedforward: jax.Array  # (3,) linear velocity
@@ -37,6 +41,7 @@ class BodyPositionParams(NamedTuple):
     selection: jax.Array  # (3,)
 
 
+@params_type
 class BodyOrientationParams(NamedTuple):
     target: jax.Array  # (4,) quaternion [w, x, y, z] in the reference frame
     feedforward: jax.Array  # (3,) angular velocity
@@ -45,9 +50,10 @@ class BodyOrientationParams(NamedTuple):
     selection: jax.Array  # (3,)
 
 
+@params_type
 class BodyPoseParams(NamedTuple):
-    position: jax.Array  # (3,) target position in the reference frame
-    orientation: jax.Array  # (4,) target quaternion [w, x, y, z] in the reference frame
+    position_target: jax.Array  # (3,) target position in the reference frame
+    orientation_target: jax.Array  # (4,) target quaternion [w, x, y, z] in the reference frame
     feedforward: jax.Array  # (6,) twist
     position_gain: jax.Array
     orientation_gain: jax.Array
@@ -57,12 +63,14 @@ class BodyPoseParams(NamedTuple):
     selection: jax.Array  # (6,)
 
 
+@params_type
 class BodyAccelerationParams(NamedTuple):
     target: jax.Array  # (6,) spatial acceleration [a; α] in the reference frame
     weight: jax.Array
     selection: jax.Array
 
 
+@params_type
 class BodyForceParams(NamedTuple):
     target: jax.Array  # (6,) wrench [f; τ] in the reference frame, applied by the body
     weight: jax.Array
@@ -104,6 +112,7 @@ class _BodyTask(Task):
             if fr.kind == "body":
                 return d.xpos[fr.id].copy(), d.xmat[fr.id].reshape(3, 3).copy()
             return d.site_xpos[fr.id].copy(), d.site_xmat[fr.id].reshape(3, 3).copy()
+
         p, R = pose(self.frame)
         p_ref, R_ref = pose(self.reference)
         quat = np.zeros(4)
@@ -152,8 +161,7 @@ class BodyOrientationTask(_BodyTask):
         return BodyOrientationParams(quat, np.zeros(3), _f(10.0), _f(1.0), np.ones(3))
 
     def terms(self, params, state):
-        A, b = self._orientation_rows(state, self.jacobian(state), params.target, params.feedforward,
-                                      params.gain)
+        A, b = self._orientation_rows(state, self.jacobian(state), params.target, params.feedforward, params.gain)
         A, b = selected(A, b, params.selection)
         return [TaskTerm(0, {JOINT_VELOCITY: A}, b, params.weight)]
 
@@ -164,12 +172,13 @@ class BodyPoseTask(_BodyTask):
     task's): ``BodyPoseTask("hand", orientation_priority=1)`` puts the
     orientation one level below the position."""
 
-    def __init__(self, frame, root="world", reference="world", position_priority: int = 0,
-                 orientation_priority: int = 0):
+    def __init__(
+        self, frame, root="world", reference="world", position_priority: int = 0, orientation_priority: int = 0
+    ):
         super().__init__(frame, root, reference)
         for name, v in (("position_priority", position_priority), ("orientation_priority", orientation_priority)):
             if not isinstance(v, int) or v < 0:
-                raise ValueError(f"{name} must be an int >= 0, got {v!r}")
+                raise ConfigurationError(f"{name} must be an int >= 0, got {v!r}")
         self.position_priority, self.orientation_priority = position_priority, orientation_priority
 
     def default_params(self, ctx):
@@ -178,14 +187,16 @@ class BodyPoseTask(_BodyTask):
 
     def terms(self, params, state):
         J = self.jacobian(state)
-        Ap, bp = self._position_rows(state, J, params.position, params.feedforward[:3], params.position_gain)
-        Ao, bo = self._orientation_rows(state, J, params.orientation, params.feedforward[3:],
-                                        params.orientation_gain)
+        Ap, bp = self._position_rows(state, J, params.position_target, params.feedforward[:3], params.position_gain)
+        Ao, bo = self._orientation_rows(
+            state, J, params.orientation_target, params.feedforward[3:], params.orientation_gain
+        )
         Ap, bp = selected(Ap, bp, params.selection[:3])
         Ao, bo = selected(Ao, bo, params.selection[3:])
-        return [TaskTerm(self.position_priority, {JOINT_VELOCITY: Ap}, bp, params.weight * params.position_weight),
-                TaskTerm(self.orientation_priority, {JOINT_VELOCITY: Ao}, bo,
-                         params.weight * params.orientation_weight)]
+        return [
+            TaskTerm(self.position_priority, {JOINT_VELOCITY: Ap}, bp, params.weight * params.position_weight),
+            TaskTerm(self.orientation_priority, {JOINT_VELOCITY: Ao}, bo, params.weight * params.orientation_weight),
+        ]
 
 
 class BodyAccelerationTask(_BodyTask):

@@ -1,16 +1,20 @@
 """A task from a user function."""
 
-from typing import Any, Callable, NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from qpjax.context import State
+from qpjax.errors import ConfigurationError, ShapeError
+from qpjax.params import params_type
 from qpjax.tasks.base import Task, TaskTerm, selected
 from qpjax.variables import JOINT_VELOCITY, ORDER
 
 
+@params_type
 class GenericParams(NamedTuple):
     user: Any  # the pytree handed to the user function
     weight: jax.Array
@@ -29,9 +33,9 @@ class GenericTask(Task):
 
     def __init__(self, fn: Callable, rows: int, variable: str = JOINT_VELOCITY, params: Any = ()):
         if variable not in ORDER:
-            raise ValueError(f"variable must be one of {ORDER}, got {variable!r}")
+            raise ConfigurationError(f"variable must be one of {ORDER}, got {variable!r}")
         if not isinstance(rows, int) or rows < 1:
-            raise ValueError(f"rows must be a positive int, got {rows!r}")
+            raise ConfigurationError(f"rows must be a positive int, got {rows!r}")
         self.fn, self.rows, self.variable, self.params = fn, rows, variable, params
         self.variables = (variable,)
 
@@ -42,7 +46,9 @@ class GenericTask(Task):
         A, b = self.fn(params.user, state.kin)
         nc = state.kin.q.shape[0]
         if jnp.shape(A) != (self.rows, nc) or jnp.shape(b) != (self.rows,):
-            raise ValueError(f"GenericTask function returned A {jnp.shape(A)}, b {jnp.shape(b)}; "
-                             f"expected ({self.rows}, {nc}) and ({self.rows},)")
+            raise ShapeError(
+                f"GenericTask function returned A {jnp.shape(A)}, b {jnp.shape(b)}; "
+                f"expected ({self.rows}, {nc}) and ({self.rows},)"
+            )
         A, b = selected(A, b, params.selection)
         return [TaskTerm(0, {self.variable: A}, b, params.weight)]

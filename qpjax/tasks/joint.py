@@ -11,10 +11,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from qpjax.context import BuildContext, State
+from qpjax.params import params_type
 from qpjax.tasks.base import Task, TaskTerm, selected
 from qpjax.variables import JOINT_FORCE, JOINT_VELOCITY
 
 
+@params_type
 class JointPositionParams(NamedTuple):
     target: jax.Array  # (k,)
     feedforward: jax.Array  # (k,)
@@ -23,6 +25,7 @@ class JointPositionParams(NamedTuple):
     selection: jax.Array  # (k,)
 
 
+@params_type
 class JointTargetParams(NamedTuple):
     target: jax.Array  # (k,) velocity, acceleration or force
     weight: jax.Array

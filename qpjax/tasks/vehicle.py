@@ -18,7 +18,9 @@ import numpy as np
 
 from qpjax import rotation
 from qpjax.context import FrameRegistry
+from qpjax.errors import ModelError
 from qpjax.kinematics import VehicleKinematics
+from qpjax.params import params_type
 from qpjax.tasks.base import Task, TaskTerm, selected
 from qpjax.variables import JOINT_FORCE
 
@@ -28,12 +30,14 @@ class VehicleState(NamedTuple):
     dt: float
 
 
+@params_type
 class VehicleForceParams(NamedTuple):
     target: jax.Array  # (6,) wrench [f; τ] in the reference frame
     weight: jax.Array
     selection: jax.Array  # (6,)
 
 
+@params_type
 class VehicleVelocityParams(NamedTuple):
     target: jax.Array  # (6,) twist [v; ω] in the reference frame
     gain: jax.Array  # (6,): wrench per unit velocity error; default 2 M (mass, inertia)
@@ -43,9 +47,10 @@ class VehicleVelocityParams(NamedTuple):
     selection: jax.Array  # (6,)
 
 
+@params_type
 class VehiclePoseParams(NamedTuple):
-    position: jax.Array  # (3,) target position, world
-    orientation: jax.Array  # (4,) target quaternion [w, x, y, z], world
+    position_target: jax.Array  # (3,) target position, world
+    orientation_target: jax.Array  # (4,) target quaternion [w, x, y, z], world
     stiffness: jax.Array  # (6,) K_p; default M ω² (ω = 2 rad/s) from the vehicle's mass and inertia
     damping: jax.Array  # (6,) K_d; default 2 M ω (critical damping)
     feedforward: jax.Array  # (6,) wrench added to the PD's, reference frame
@@ -53,6 +58,7 @@ class VehiclePoseParams(NamedTuple):
     selection: jax.Array  # (6,)
 
 
+@params_type
 class LeastThrustParams(NamedTuple):
     weight: jax.Array
 
@@ -101,7 +107,7 @@ class _VehicleTask(Task):
     def bind(self, ctx: VehicleContext):
         name = _body_name(ctx)
         if self.body != name:
-            raise ValueError(f"{type(self).__name__} must target the vehicle body {name!r}, got {self.body!r}")
+            raise ModelError(f"{type(self).__name__} must target the vehicle body {name!r}, got {self.body!r}")
         self._body, self._ref = ctx.frame(self.body), ctx.frame(self.reference)
 
     def body_to_reference(self, state):
@@ -118,6 +124,7 @@ class _VehicleTask(Task):
 
 def _body_name(ctx):
     import mujoco
+
     return mujoco.mj_id2name(ctx.model, mujoco.mjtObj.mjOBJ_BODY, ctx.body)
 
 
@@ -155,6 +162,7 @@ class VehiclePoseTask(_VehicleTask):
 
     def default_params(self, ctx):
         import mujoco
+
         d = mujoco.MjData(ctx.model)
         mujoco.mj_kinematics(ctx.model, d)
         quat = np.zeros(4)
@@ -164,8 +172,12 @@ class VehiclePoseTask(_VehicleTask):
 
     def terms(self, params, state):
         k = state.kin
-        e = jnp.concatenate([params.position - k.pos[self._body],
-                             rotation.log(rotation.quaternion_to_matrix(params.orientation) @ k.rot[self._body].T)])
+        e = jnp.concatenate(
+            [
+                params.position_target - k.pos[self._body],
+                rotation.log(rotation.quaternion_to_matrix(params.orientation_target) @ k.rot[self._body].T),
+            ]
+        )
         F_world = params.stiffness * e - params.damping * k.twist
         F = _block_rotate(k.rot[self._ref].T, F_world) + params.feedforward
         A, b = selected(self.actuation(state), F, params.selection)

@@ -30,7 +30,7 @@ def draw(structure, cls, rng):
     """One problem of ``structure`` in class ``cls``: numpy float64 arrays."""
     n, rows, p_gen, p_local, m_eq = structure
     levels = []
-    for k, r in enumerate(rows):
+    for r in rows:
         A = rng.normal(size=(r, n))
         if rng.random() < 0.3 and r > 1:
             A[-1] = A[0] * rng.normal()  # rank-deficient
@@ -63,12 +63,20 @@ def draw(structure, cls, rng):
         h_box = h_box * 10.0 ** rng.uniform(0, 3)
     if cls == "huge_bounds":
         mask = rng.random(2 * n) < 0.4
-        h_box = np.where(mask, np.where(rng.random(2 * n) < 0.5, np.inf, 10.0 ** rng.uniform(6, 12, size=2 * n)),
-                         h_box)
+        h_box = np.where(mask, np.where(rng.random(2 * n) < 0.5, np.inf, 10.0 ** rng.uniform(6, 12, size=2 * n)), h_box)
     C = rng.normal(size=(m_eq, n))
     d = C @ (rng.uniform(-0.3, 0.3, size=n) * np.minimum(u, 1.0))
-    arrays = {"levels": levels, "G_box": G_box, "h_box": h_box, "G_gen": G_gen, "h_gen": h_gen,
-              "G_loc": G_loc, "h_loc": h_loc, "C": C, "d": d}
+    arrays = {
+        "levels": levels,
+        "G_box": G_box,
+        "h_box": h_box,
+        "G_gen": G_gen,
+        "h_gen": h_gen,
+        "G_loc": G_loc,
+        "h_loc": h_loc,
+        "C": C,
+        "d": d,
+    }
     if cls == "bad_values":
         bad = rng.choice([np.nan, np.inf, -np.inf])
         where = rng.choice(["A", "b", "w", "G", "h"])
@@ -110,11 +118,11 @@ def check(args):
     claimed and the claim passes both checks, the note is ``"stricter
     reference"``: the reference freezes a level's active rows exactly, while a
     level within its cost tolerance may leave them."""
-    arrays, dtype, x, levels_solved, level_x = args
+    arrays, dtype, x, num_levels_solved, level_x = args
     fails = []
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(level_x))):
         fails.append("non-finite x")
-    k = int(levels_solved)
+    k = int(num_levels_solved)
     if k == 0:
         return fails, None
     levels, ineq, eq = terms(arrays, dtype)  # the values qpjax saw
@@ -134,9 +142,9 @@ def check(args):
             A, y, w = (np.asarray(v, np.float64) for v in t)
             w = np.broadcast_to(w, y.shape)
             r_q, r_ref = A @ x64 - y, A @ xs[r - 1] - y
-            a, b = a + np.sum(w * r_q ** 2), b + np.sum(w * r_ref ** 2)
+            a, b = a + np.sum(w * r_q**2), b + np.sum(w * r_ref**2)
             e = ROUNDING[dtype] * (np.abs(y) + np.abs(A) @ np.abs(x64))  # r's rounding in the working dtype
-            allowance += np.sum(w * (2 * np.abs(r_ref) * e + e ** 2))
+            allowance += np.sum(w * (2 * np.abs(r_ref) * e + e**2))
         if a - b > COST_TOL[dtype] * (1 + abs(b)) + allowance:
             fails.append(f"cost {a:.6g} vs reference {b:.6g} (allowance {allowance:.3g})")
             break
@@ -149,8 +157,11 @@ def check(args):
             if v > VIOLATION_TOL[dtype]:
                 fails.append(f"level {j} violation {v:.3g}")
     for t in eq:
-        v = np.max(np.abs(np.asarray(t.C, np.float64) @ x64 - np.asarray(t.d, np.float64))
-                   / (1 + np.abs(np.asarray(t.d, np.float64))), initial=0.0)
+        v = np.max(
+            np.abs(np.asarray(t.C, np.float64) @ x64 - np.asarray(t.d, np.float64))
+            / (1 + np.abs(np.asarray(t.d, np.float64))),
+            initial=0.0,
+        )
         if v > VIOLATION_TOL[dtype]:
             fails.append(f"equality residual {v:.3g}")
     return fails, ("stricter reference" if r < k and not fails else None)

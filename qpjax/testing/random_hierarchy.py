@@ -7,8 +7,8 @@ import qpjax
 N = 6
 # each structure: (levels as lists of (rows, rank or None)), n_eq, box?
 STRUCTURES = [
-    ([[(3, None)], [(N, None)]], 0),                       # task over posture
-    ([[(2, None), (3, 2)], [(4, 2)], [(N, None)]], 1),     # rank-deficient, equality
+    ([[(3, None)], [(N, None)]], 0),  # task over posture
+    ([[(2, None), (3, 2)], [(4, 2)], [(N, None)]], 1),  # rank-deficient, equality
     ([[(4, None)], [(4, None)], [(3, None)], [(N, None)]], 0),  # redundant: 11 rows above the last
 ]
 
@@ -40,8 +40,7 @@ def random_hierarchy(structure_index, seed, dtype=np.float64, redundant=True, ro
             earlier.append(A)
         levels.append(terms)
     u = rng.uniform(0.3, 1.0, size=N)
-    ineq = [qpjax.Inequality(np.vstack([np.eye(N), -np.eye(N)]).astype(dtype),
-                             np.concatenate([u, u]).astype(dtype))]
+    ineq = [qpjax.Inequality(np.vstack([np.eye(N), -np.eye(N)]).astype(dtype), np.concatenate([u, u]).astype(dtype))]
     eq = []
     if n_eq:
         C = rng.normal(size=(n_eq, N))

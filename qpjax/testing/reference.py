@@ -28,17 +28,25 @@ def _clarabel(P, q, G, h, C, d):
     settings.tol_ktratio = 1e-9
     solver = clarabel.DefaultSolver(sp.csc_matrix(np.triu(P)), q, sp.csc_matrix(A), b, cones, settings)
     sol = solver.solve()
-    z = np.array(sol.z)[len(C):]
+    z = np.array(sol.z)[len(C) :]
     return np.array(sol.x), str(sol.status) in ("Solved", "AlmostSolved"), z
 
 
 def _daqp(P, q, G, h):
     import daqp
+
     if len(G) == 0:
         return np.linalg.lstsq(P, -q, rcond=None)[0], True, np.zeros(0)
-    y, _, flag, info = daqp.solve(np.ascontiguousarray(P), np.ascontiguousarray(q), np.ascontiguousarray(G),
-                               np.ascontiguousarray(h), np.full(len(h), -1e30), np.zeros(len(h), np.int32),
-                               primal_tol=1e-7, eps_prox=-1e-6)
+    y, _, flag, info = daqp.solve(
+        np.ascontiguousarray(P),
+        np.ascontiguousarray(q),
+        np.ascontiguousarray(G),
+        np.ascontiguousarray(h),
+        np.full(len(h), -1e30),
+        np.zeros(len(h), np.int32),
+        primal_tol=1e-7,
+        eps_prox=-1e-6,
+    )
     return np.asarray(y), flag == 1, np.maximum(np.asarray(info["lam"]), 0.0)
 
 
@@ -119,7 +127,8 @@ def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6, rank_r
     xs, solved = [], []
     for lv in levels:
         terms = _terms(lv)
-        H = np.zeros((n, n)); g = np.zeros(n)
+        H = np.zeros((n, n))
+        g = np.zeros(n)
         for t in terms:
             if isinstance(t, LeastSquares):
                 A, b = f64(t.A), f64(t.b)
@@ -138,15 +147,16 @@ def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6, rank_r
         C = np.vstack([f64(t.C) for t in eq] + frozen_A) if (eq or frozen_A) else np.zeros((0, n))
         d = np.concatenate([f64(t.d) for t in eq] + frozen_b) if (eq or frozen_A) else np.zeros(0)
         n_global = sum(len(f64(t.h)) for t in inequalities)  # rows the level above also met
-        x, ok, z = solve_qp64(H, g, G, h, C, d, xs[-1] if xs else None, n_global, duals=True,
-                              rank_rtol=rank_rtol)
+        x, ok, z = solve_qp64(H, g, G, h, C, d, xs[-1] if xs else None, n_global, duals=True, rank_rtol=rank_rtol)
         if not ok:
             solved.append(False)
             break
-        xs.append(x); solved.append(True)
+        xs.append(x)
+        solved.append(True)
         for t in terms:
             if isinstance(t, LeastSquares):
-                frozen_A.append(f64(t.A)); frozen_b.append(f64(t.A) @ x)
+                frozen_A.append(f64(t.A))
+                frozen_b.append(f64(t.A) @ x)
         # strongly active global rows hold at every optimum of this level (strict
         # complementarity): frozen as equalities. Without this, where a saturated
         # level leaves the next a set with no interior, Clarabel reported "Solved"
@@ -155,7 +165,8 @@ def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6, rank_r
         zg, Gg, hg = z[:n_global], G[:n_global], h[:n_global]
         strong = (zg > 1e-6 * (1 + np.max(zg, initial=0))) & (np.abs(Gg @ x - hg) <= 1e-7 * (1 + np.abs(hg)))
         if np.any(strong):  # at their value (within the solver's tolerance of the bound)
-            frozen_A.append(Gg[strong]); frozen_b.append(Gg[strong] @ x)
+            frozen_A.append(Gg[strong])
+            frozen_b.append(Gg[strong] @ x)
     return xs, solved
 
 

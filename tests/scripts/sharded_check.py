@@ -5,7 +5,6 @@ import os
 
 os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
 
-import envs  # noqa: E402
 import gymnasium  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -33,15 +32,15 @@ c = ctrl.build()
 B = 8
 rng = np.random.default_rng(0)
 params = jax.tree.map(lambda a: jnp.broadcast_to(a, (B,) + a.shape), c.init_params())
-params["reach"] = params["reach"]._replace(target=jnp.asarray(rng.uniform(-0.3, 0.3, (B, 3)) + [0.3, 0, 0.4],
-                                                              jnp.float32))
+params["reach"] = params["reach"]._replace(
+    target=jnp.asarray(rng.uniform(-0.3, 0.3, (B, 3)) + [0.3, 0, 0.4], jnp.float32)
+)
 data = jax.vmap(c.make_data)(jnp.asarray(model.key_qpos[0] + rng.uniform(-0.2, 0.2, (B, 3)), jnp.float32))
 solve = jax.jit(jax.vmap(c.solve))
 plain = solve(params, data)
 sp, sd = qpjax.sharding.shard_batch((params, data), mesh)
 sharded = solve(sp, sd)
-np.testing.assert_allclose(np.asarray(sharded.joint_velocity), np.asarray(plain.joint_velocity), rtol=1e-5,
-                           atol=1e-6)
+np.testing.assert_allclose(np.asarray(sharded.joint_velocity), np.asarray(plain.joint_velocity), rtol=1e-5, atol=1e-6)
 np.testing.assert_array_equal(np.asarray(sharded.status), np.asarray(plain.status))
 spec, shapes = spread(sharded.joint_velocity)
 assert spec[0] == "batch" and shapes == [(2, 3)] * 4, (spec, shapes)
