@@ -2,14 +2,10 @@
 pitch at level 0; body velocity at level 1) with thrust limits, float32,
 ``jit(vmap(controller.solve))`` over random poses and targets.
 
-    python benchmarks/auv_throughput.py [--batches 1 1024 65536]
+    python -m benchmarks.auv_throughput [--batches 1 1024 65536]
 """
 
 import argparse
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

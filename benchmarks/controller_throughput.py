@@ -6,14 +6,10 @@ targets. Beside it, on the same batch: the controller's MJX kinematics alone,
 and one ``mjx.step`` of the same model (the physics a training loop pays for
 anyway), so that controller cost / physics cost can be read off.
 
-    python benchmarks/controller_throughput.py [--batches 1 64 1024 16384]
+    python -m benchmarks.controller_throughput [--batches 1 64 1024 16384]
 """
 
 import argparse
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

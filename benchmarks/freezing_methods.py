@@ -16,14 +16,10 @@ float64 Clarabel reference, non-finite or failed solves in float32 and
 float64, CPU time per problem at batch 1 and 1024, gradient error against
 central finite differences (float64).
 
-    python benchmarks/freezing_methods.py [--seeds 16]
+    python -m benchmarks.freezing_methods [--seeds 16]
 """
 
 import argparse
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jax  # noqa: E402
 

@@ -30,16 +30,16 @@ run() {  # run LIMIT_S CMD...: one measurement under its own time limit (warp's 
 batches="1 1024 16384 65536"
 case "$1" in
   bench)
-    run 70 python3 benchmarks/hierarchy_throughput.py --skip-peer --batches $batches
-    run "${PEERS_LIMIT:-330}" python3 benchmarks/peers.py
-    [ -n "${WITH_THROUGHPUT:-}" ] && run 50 python3 benchmarks/controller_throughput.py --batches $batches
-    [ -n "${WITH_THROUGHPUT:-}" ] && run 40 python3 benchmarks/auv_throughput.py --batches $batches
+    run 70 python3 -m benchmarks.hierarchy_throughput --skip-peer --batches $batches
+    run "${PEERS_LIMIT:-330}" python3 -m benchmarks.peers
+    [ -n "${WITH_THROUGHPUT:-}" ] && run 50 python3 -m benchmarks.controller_throughput --batches $batches
+    [ -n "${WITH_THROUGHPUT:-}" ] && run 40 python3 -m benchmarks.auv_throughput --batches $batches
     ;;
   profile)
     run "${PROFILE_LIMIT:-150}" python3 -m benchmarks.profile_device --batch 16384 --levels 1L 2L
     ;;
   minkwarp)
-    run "${MINKWARP_LIMIT:-150}" python3 benchmarks/mink_warp_peer.py
+    run "${MINKWARP_LIMIT:-150}" python3 -m benchmarks.mink_warp_peer
     ;;
   ppo)
     for spec in ${PPO_RUNS:-arm:arm-twist:150 arm:arm-raw:150 auv:auv-twist:110 auv:auv-raw:110}; do  # name:variant:limit_s

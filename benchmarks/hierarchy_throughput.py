@@ -10,14 +10,10 @@ every joint), all with random values per problem.
 * peer: DAQP (C, active set) level by level in a Python loop, freezing level 0
   with explicit equality rows, float64 — per problem, over the same data.
 
-    python benchmarks/hierarchy_throughput.py [--batches 1 64 1024 16384]
+    python -m benchmarks.hierarchy_throughput [--batches 1 64 1024 16384]
 """
 
 import argparse
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jax  # noqa: E402
 

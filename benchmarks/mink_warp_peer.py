@@ -13,7 +13,7 @@ qpjax rows from :mod:`benchmarks.peers` in the same process: ``qpjax-1L`` (the
 same weighted problem) and ``qpjax-2L`` (pose > posture, strict), each a
 ``jit(vmap(controller.solve))`` from ``qpos`` (kinematics included), float32.
 
-    python benchmarks/mink_warp_peer.py [--batches 1 1024 16384 65536]
+    python -m benchmarks.mink_warp_peer [--batches 1 1024 16384 65536]
 
 Needs ``warp-lang``, ``mujoco-warp`` (the version of mujoco, 3.17.0) and
 ``mink-warp`` importable; the GPU machine gets them as carried packages. Writes
@@ -24,12 +24,9 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
-from pathlib import Path
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # leave GPU memory for Warp
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402

@@ -28,7 +28,7 @@ Beside them, same run:
   hierarchical solve (``daqp.solve``, ``daqp.minrep`` only), so there is no
   native-hierarchy row.
 
-    python benchmarks/peers.py [--batches 1 64 1024 16384] [--skip-cpu-peers]
+    python -m benchmarks.peers [--batches 1 64 1024 16384] [--skip-cpu-peers]
 
 Writes ``benchmarks/results/peers_{cpu|gpu}.json`` and ``.md``; ``benchmarks/plot.py``
 draws the log-log plots from them. The last section gives the floor of one
@@ -39,10 +39,6 @@ matmul and copy rates measured in the same run.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

@@ -2,7 +2,7 @@
 one line per system; peers that solve one environment at a time (mink, the seed
 loop) are drawn as horizontal lines at their per-environment rate.
 
-    python benchmarks/plot.py        # writes results/peers_cpu.png, results/peers_gpu.png
+    python -m benchmarks.plot        # writes results/peers_cpu.png, results/peers_gpu.png
 """
 
 import json

@@ -32,6 +32,9 @@ VARIANTS = {
     "auv-twist-fast": ("AUVStationKeepingTwist", {"layer_kwargs": {"time_constant": 0.1}}),
     # a larger twist per unit action (1.5 m/s, 1.5 rad/s; default 0.5)
     "auv-twist-wide": ("AUVStationKeepingTwist", {"layer_kwargs": {"max_linear": 1.5, "max_angular": 1.5}}),
+    # 10 Hz control (each action held 0.1 s; default 50 Hz)
+    "auv-twist-fast-10hz": ("AUVStationKeepingTwist", {"control_dt": 0.1, "layer_kwargs": {"time_constant": 0.1}}),
+    "auv-raw-10hz": ("AUVStationKeeping", {"control_dt": 0.1}),
     # the tracking time constant of auv-twist-fast and PPO's learning rate 1e-3 (default 3e-4)
     "auv-twist-fast-lr": ("AUVStationKeepingTwist", {"layer_kwargs": {"time_constant": 0.1}}, {"learning_rate": 1e-3}),
     "auv-raw-lr": ("AUVStationKeeping", {}, {"learning_rate": 1e-3}),
@@ -77,6 +80,16 @@ def summarize(runs: list[dict]) -> dict:
             "not_reached": sum(r["steps_to_90"] is None for r in rs),
         }
     return out
+
+
+def print_summary(runs: list[dict]) -> None:
+    """One line per variant: final success (mean [min, max]) and env steps to 90 %."""
+    for label, s in summarize(runs).items():
+        print(
+            f"{label:>16}: final success {s['final_success_mean']:.2f} [{s['final_success_min']:.2f}, "
+            f"{s['final_success_max']:.2f}], steps to 90 % {s['steps_to_90_mean']:,.0f} "
+            f"({s['not_reached']} of {len(s['seeds'])} seeds not reached)"
+        )
 
 
 def plot(runs: list[dict], path: Path, title: str) -> None:
@@ -154,12 +167,7 @@ def main(argv=None) -> int:
                 )
             )
             write()
-    for label, s in summarize(records).items():
-        print(
-            f"{label:>16}: final success {s['final_success_mean']:.2f} [{s['final_success_min']:.2f}, "
-            f"{s['final_success_max']:.2f}], steps to 90 % {s['steps_to_90_mean']:,.0f} "
-            f"({s['not_reached']} of {len(s['seeds'])} seeds not reached)"
-        )
+    print_summary(records)
     return 0
 
 

@@ -79,10 +79,11 @@ class ArmReach:
         k_target, k_start = jax.random.split(rng)
         dtype = self.q_home.dtype
         q_target = self._clip_q(self.q_home + jax.random.uniform(k_target, (7,), dtype, -1, 1) * self.target_range)
-        target = mjx.kinematics(self.mjx_model, mjx.make_data(self.mjx_model).replace(qpos=q_target))
-        p_target, R_target = self.tcp_pose(target)
+        blank = mjx.make_data(self.mjx_model)
+        p_target, R_target = self.tcp_pose(mjx.kinematics(self.mjx_model, blank.replace(qpos=q_target)))
         q0 = self._clip_q(self.q_home + jax.random.uniform(k_start, (7,), dtype, -0.1, 0.1))
-        data = mjx.forward(self.mjx_model, mjx.make_data(self.mjx_model).replace(qpos=q0))
+        # kinematics only: the observation needs the TCP pose, and mjx.step recomputes the rest
+        data = mjx.kinematics(self.mjx_model, blank.replace(qpos=q0))
         info = {
             "target_position": p_target,
             "target_orientation": rotation.matrix_to_quaternion(R_target),

@@ -90,7 +90,8 @@ class AUVStationKeeping:
         speed = jax.random.uniform(k_speed, (), dtype, 0.0, self.max_current)
         heading = jax.random.uniform(k_dir, (), dtype, -jnp.pi, jnp.pi)
         current = speed * jnp.stack([jnp.cos(heading), jnp.sin(heading), 0.0 * heading])
-        data = mjx.forward(self.physics_model(current), mjx.make_data(self.mjx_model))
+        # kinematics only: the observation needs the pose, and mjx.step recomputes the rest
+        data = mjx.kinematics(self.mjx_model, mjx.make_data(self.mjx_model))
         info = {
             "target_position": position,
             "target_orientation": quat,

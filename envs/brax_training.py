@@ -5,7 +5,8 @@ brax's own ``AutoResetWrapper`` puts back the *first* initial state of each env
 (``pipeline_state`` and ``obs`` only): every episode would replay the same target
 and current, and the env's ``info`` (target, current, step count) would never be
 reset. :class:`AutoReset` draws a fresh initial state from the env's ``reset``
-with a new key each time an episode ends, and keeps brax's episode bookkeeping
+with a new key each time an episode ends (``reset`` runs only on the steps
+where some episode ended), and keeps brax's episode bookkeeping
 (``steps``, ``truncation``, ``episode_done``, ``episode_metrics``). Vmap and
 episode wrappers are brax's.
 
@@ -71,23 +72,27 @@ class AutoReset:
         state = state.replace(done=jnp.zeros_like(state.done))
         state = self.env.step(state, action)
         keys = jax.vmap(jax.random.split)(state.info["reset_key"])
-        fresh = self.env.reset(keys[:, 0])
         done = state.done > 0
 
         def pick(new, old):
             return jnp.where(done.reshape(done.shape + (1,) * (old.ndim - done.ndim)), new, old)
 
-        info = {
-            k: (v if k in BRAX_KEYS else jax.tree.map(pick, fresh.info[k], v))
-            for k, v in state.info.items()
-            if k != "reset_key"
-        }
-        info["reset_key"] = keys[:, 1]
-        return state.replace(
-            pipeline_state=jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state),
-            obs=pick(fresh.obs, state.obs),
-            info=info,
-        )
+        def with_resets(state):
+            fresh = self.env.reset(keys[:, 0])
+            info = {
+                k: (v if k in BRAX_KEYS + ("reset_key",) else jax.tree.map(pick, fresh.info[k], v))
+                for k, v in state.info.items()
+            }
+            return state.replace(
+                pipeline_state=jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state),
+                obs=pick(fresh.obs, state.obs),
+                info=info,
+            )
+
+        # fresh initial states are drawn only on the steps where some episode ended
+        # (with fixed-length episodes, one step in episode_length)
+        state = jax.lax.cond(jnp.any(done), with_resets, lambda s: s, state)
+        return state.replace(info=dict(state.info, reset_key=keys[:, 1]))
 
 
 def wrap_for_brax_training(env, episode_length: int = 1000, action_repeat: int = 1, randomization_fn=None):

@@ -63,6 +63,21 @@ HYPERPARAMETERS = dict(
 )
 
 
+def curve_record(curve: list[dict], t0: float, finished: bool) -> dict:
+    """A learning curve and what is read off it: env steps and wall time (since
+    ``t0``, ``time.perf_counter``) to the first evaluation at ≥ 90 % success,
+    the final success."""
+    reached = [c for c in curve if c["success"] >= 0.9]
+    return {
+        "curve": list(curve),
+        "steps_to_90": reached[0]["step"] if reached else None,
+        "wall_s_to_90": reached[0]["wall_s"] if reached else None,
+        "final_success": curve[-1]["success"] if curve else None,
+        "wall_s": time.perf_counter() - t0,
+        "finished": finished,
+    }
+
+
 def train(
     env_name: str,
     config: str = "small",
@@ -73,7 +88,8 @@ def train(
     progress: bool = True,
     on_eval=None,
     label: str | None = None,
-) -> dict:
+    with_params: bool = False,
+):
     """Train one PPO policy on ``envs.make_core(env_name, **env_kwargs)``.
 
     Args:
@@ -84,6 +100,12 @@ def train(
         ppo_kwargs: overrides of :data:`HYPERPARAMETERS`.
         on_eval: called after every evaluation with the record so far.
         label: the run's name in the record (default: ``env_name``).
+        with_params: return ``(record, params)``, ``params`` brax's
+            ``(normalizer, policy, value)`` parameters.
+
+    Several processes (``jax.distributed.initialize`` before the call) train one
+    policy together: brax's PPO splits the envs over every process's devices and
+    averages the gradients over all of them.
     """
     from brax.training.agents.ppo.train import train as ppo_train
 
@@ -102,7 +124,6 @@ def train(
         bar = tqdm(total=cfg["num_timesteps"], desc=label or env_name, unit="step", leave=True)
 
     def record(finished=True):
-        reached = [c for c in curve if c["success"] >= 0.9]
         return {
             "label": label or env_name,
             "env": env_name,
@@ -112,12 +133,7 @@ def train(
             "ppo": dict(cfg, **hyper),
             "episode_steps": base.episode_steps,
             "control_dt": base.control_dt,
-            "curve": list(curve),
-            "steps_to_90": reached[0]["step"] if reached else None,
-            "wall_s_to_90": reached[0]["wall_s"] if reached else None,
-            "final_success": curve[-1]["success"] if curve else None,
-            "wall_s": time.perf_counter() - t0,
-            "finished": finished,
+            **curve_record(curve, t0, finished),
         }
 
     def progress_fn(step, metrics):
@@ -136,7 +152,7 @@ def train(
         if on_eval is not None:
             on_eval(record(finished=False))
 
-    ppo_train(
+    _, params, _ = ppo_train(
         environment=env,
         episode_length=base.episode_steps,
         wrap_env_fn=wrap_for_brax_training,
@@ -147,7 +163,7 @@ def train(
     )
     if bar is not None:
         bar.close()
-    return record()
+    return (record(), params) if with_params else record()
 
 
 def device_kind() -> str:

@@ -176,3 +176,27 @@ def test_layer_arguments_are_checked_early():
         envs.ArmReach(control_dt=0.003)
     with pytest.raises(ValueError, match="unknown env 'Nope'"):
         envs.make_core("Nope")
+
+
+def test_brax_autoreset_draws_fresh_states_only_where_episodes_end():
+    from envs.brax_training import wrap_for_brax_training
+
+    core = envs.make_core("AUVStationKeeping", episode_seconds=0.06)  # 3 control steps
+    wrapped = wrap_for_brax_training(core, episode_length=3)
+    keys = jax.random.split(jax.random.PRNGKey(3), 2)
+    state = jax.jit(wrapped.reset)(keys)
+    step = jax.jit(wrapped.step)
+    action = jnp.zeros((2, core.action_size))
+    targets = [np.asarray(state.info["target_position"])]
+    for _ in range(3):
+        reset_key = state.info["reset_key"]
+        state = step(state, action)
+        targets.append(np.asarray(state.info["target_position"]))
+    np.testing.assert_array_equal(targets[1], targets[0])  # no episode ended: nothing reset
+    np.testing.assert_array_equal(targets[2], targets[0])
+    # the third step ended both episodes: the fresh state is the env's reset with the carried key
+    fresh = jax.vmap(core.reset)(jax.vmap(jax.random.split)(reset_key)[:, 0])
+    np.testing.assert_array_equal(targets[3], np.asarray(fresh.info["target_position"]))
+    np.testing.assert_array_equal(np.asarray(state.obs), np.asarray(fresh.obs))
+    np.testing.assert_array_equal(np.asarray(state.info["t"]), 0)
+    assert not np.allclose(targets[3], targets[0])

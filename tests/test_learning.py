@@ -9,6 +9,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import envs
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "examples"))
 
@@ -44,3 +46,27 @@ def test_tuning_gradient_matches_finite_differences():
     # gain and feed-forward move the tip; posture acts in a null space the 3-row task leaves empty
     assert abs(fd[0]) > 0.1 and abs(fd[3]) > 0.1
     np.testing.assert_allclose(grad, fd, rtol=0.02, atol=1e-6)
+
+
+def test_apg_window_gradient_matches_finite_differences():
+    """The analytic policy gradient of a 3-step window through MJX and the QP
+    action layer (float64) against a central difference along a random direction."""
+    from envs import apg
+
+    env = envs.make_core(
+        "AUVStationKeepingTwist", episode_seconds=0.3, control_dt=0.1, layer_kwargs={"time_constant": 0.1}
+    )
+    reset, loss_and_grad, _ = apg.make_functions(env, horizon=3, num_envs=2, num_eval_envs=2)
+    params = apg.init_policy(jax.random.PRNGKey(0), (env.observation_size, 16, env.action_size), jnp.float64)
+    params[-1] = (params[-1][0] * 100.0, params[-1][1])  # actions of order 0.1–1, away from 0
+    state = reset(jax.random.PRNGKey(1))
+    key = jax.random.PRNGKey(2)
+    loss, grad, _ = loss_and_grad(params, state, key)
+    rng = np.random.default_rng(0)
+    direction = jax.tree.map(lambda a: jnp.asarray(rng.normal(size=a.shape)), params)
+    h = 1e-5
+    at = lambda t: float(loss_and_grad(jax.tree.map(lambda p, d: p + t * d, params, direction), state, key)[0])
+    fd = (at(h) - at(-h)) / (2 * h)
+    analytic = sum(float(jnp.sum(g * d)) for g, d in zip(jax.tree.leaves(grad), jax.tree.leaves(direction)))
+    assert np.isfinite(float(loss)) and abs(fd) > 1e-3
+    np.testing.assert_allclose(analytic, fd, rtol=1e-3)

@@ -1,0 +1,179 @@
+"""Analytic policy gradient through the physics and the QP action layer.
+
+The policy is an MLP ``π_θ(o) = tanh(MLP_θ(o))``. One iteration
+rolls ``num_envs`` envs ``horizon`` control steps forward from where the last
+iteration left them (an env whose episode ended starts a new one), and follows
+the gradient of the mean return of that window::
+
+    L(θ) = −(1 / N) Σ_envs Σ_{t < H} r_t(θ),    θ ← Adam(∇_θ L)
+
+``∇_θ L`` is exact reverse mode through every MJX step and every QP of the
+action layer's hierarchy (:mod:`qpjax.solver.qp`'s active-set gradient); the
+window's start state is a constant (short-horizon truncation, as in brax's
+APG trainer and SHAC). Evaluation runs the policy on ``num_eval_envs`` fresh
+episodes; success is the env's ``metrics["success"]`` at the last step, as in
+:mod:`envs.training`'s PPO evaluation, so the two are compared on one scale.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+import envs
+from envs import training
+
+
+def init_policy(key, sizes: tuple[int, ...], dtype=jnp.float32) -> list:
+    """MLP parameters ``[(W, b), …]`` for layer sizes ``(obs, hidden…, action)``:
+    LeCun-normal weights, zero biases, the last layer scaled by 0.01 (the first
+    actions are near 0)."""
+    params = []
+    keys = jax.random.split(key, len(sizes) - 1)
+    for i, (k, m, n) in enumerate(zip(keys, sizes[:-1], sizes[1:])):
+        scale = (0.01 if i == len(sizes) - 2 else 1.0) / np.sqrt(m)
+        params.append((scale * jax.random.normal(k, (m, n), dtype), jnp.zeros((n,), dtype)))
+    return params
+
+
+def policy(params: list, obs: jax.Array) -> jax.Array:
+    """``tanh(MLP(obs))`` with swish hidden layers; ``obs (…, o) -> action (…, a)``."""
+    h = obs
+    for W, b in params[:-1]:
+        h = jax.nn.swish(h @ W + b)
+    W, b = params[-1]
+    return jnp.tanh(h @ W + b)
+
+
+def _episode_over(env, state):
+    base = env.env if isinstance(env, envs.TaskSpaceEnv) else env
+    return (state.info["t"] >= base.episode_steps) | (state.done > 0)
+
+
+def make_functions(env, horizon: int, num_envs: int, num_eval_envs: int):
+    """``(reset, loss_and_grad, evaluate)``, jitted: the batched reset, the window's
+    loss with its gradient and the carried states, and the deterministic
+    evaluation's success rate and mean position error."""
+    base = env.env if isinstance(env, envs.TaskSpaceEnv) else env
+    step = jax.vmap(env.step)
+    reset = jax.vmap(env.reset)
+
+    def restart(state, key):
+        fresh = reset(jax.random.split(key, num_envs))
+        over = _episode_over(env, state)
+        return jax.tree.map(lambda a, b: jnp.where(over.reshape(over.shape + (1,) * (a.ndim - 1)), a, b), fresh, state)
+
+    def window(params, state):
+        def body(s, _):
+            s = step(s, policy(params, s.obs))
+            return s, s.reward
+
+        state, rewards = jax.lax.scan(body, state, None, horizon)
+        return -jnp.mean(jnp.sum(rewards, axis=0)), state
+
+    @jax.jit
+    def loss_and_grad(params, state, key):
+        state = jax.lax.stop_gradient(restart(state, key))
+        (loss, state), grad = jax.value_and_grad(window, has_aux=True)(params, state)
+        finite = jnp.all(jnp.array([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grad)]))
+        grad = jax.tree.map(lambda g: jnp.where(finite, g, 0.0), grad)  # a non-finite window is skipped
+        return loss, grad, state
+
+    @jax.jit
+    def evaluate(params, key):
+        s = jax.vmap(env.reset)(jax.random.split(key, num_eval_envs))
+
+        def body(s, _):
+            s = jax.vmap(env.step)(s, policy(params, s.obs))
+            return s, s.metrics["position_error"]
+
+        s, errors = jax.lax.scan(body, s, None, base.episode_steps)
+        return jnp.mean(s.metrics["success"]), jnp.mean(errors)
+
+    return jax.jit(lambda key: reset(jax.random.split(key, num_envs))), loss_and_grad, evaluate
+
+
+def train(
+    env_name: str,
+    seed: int = 0,
+    env_kwargs: dict | None = None,
+    num_envs: int = 64,
+    horizon: int = 25,
+    iterations: int = 200,
+    learning_rate: float = 1e-3,
+    hidden: tuple[int, ...] = (64, 64),
+    max_grad_norm: float = 1.0,
+    num_eval_envs: int = 64,
+    num_evals: int = 11,
+    progress: bool = True,
+    on_eval=None,
+    label: str | None = None,
+) -> dict:
+    """Train one policy by analytic policy gradient; returns a record like
+    :func:`envs.training.train`'s (curve of env steps, wall time, success,
+    mean position error; env steps and wall time to 90 % success)."""
+    env = envs.make_core(env_name, **(env_kwargs or {}))
+    key = jax.random.PRNGKey(seed)
+    key, k_init, k_reset = jax.random.split(key, 3)
+    params = init_policy(k_init, (env.observation_size, *hidden, env.action_size))
+    optimizer = optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(learning_rate))
+    opt_state = optimizer.init(params)
+    reset, loss_and_grad, evaluate = make_functions(env, horizon, num_envs, num_eval_envs)
+    state = reset(k_reset)
+    eval_at = set(np.linspace(0, iterations, num_evals).round().astype(int).tolist())
+    curve, t0 = [], time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=iterations * num_envs * horizon, desc=label or f"APG {env_name}", unit="step")
+
+    def record(finished=True):
+        return {
+            "label": label or f"apg-{env_name}",
+            "env": env_name,
+            "env_kwargs": env_kwargs or {},
+            "trainer": "apg",
+            "seed": seed,
+            "apg": {
+                "num_envs": num_envs,
+                "horizon": horizon,
+                "iterations": iterations,
+                "learning_rate": learning_rate,
+                "hidden": list(hidden),
+                "max_grad_norm": max_grad_norm,
+            },
+            **training.curve_record(curve, t0, finished),
+        }
+
+    for it in range(iterations + 1):
+        if it in eval_at:
+            key, k_eval = jax.random.split(key)
+            success, error = evaluate(params, k_eval)
+            curve.append(
+                {
+                    "step": it * num_envs * horizon,
+                    "wall_s": time.perf_counter() - t0,
+                    "success": float(success),
+                    "position_error": float(error),
+                }
+            )
+            if bar is not None:
+                bar.set_postfix(success=f"{curve[-1]['success']:.2f}")
+            if on_eval is not None:
+                on_eval(record(finished=False))
+        if it == iterations:
+            break
+        key, k_step = jax.random.split(key)
+        loss, grad, state = loss_and_grad(params, state, k_step)
+        updates, opt_state = optimizer.update(grad, opt_state, params)
+        params = optax.apply_updates(params, updates)
+        if bar is not None:
+            bar.update(num_envs * horizon)
+    if bar is not None:
+        bar.close()
+    return record()
