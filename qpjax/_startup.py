@@ -7,7 +7,9 @@ XLA's CPU fusion emitters make MJX kinematics 30-2000x slower on CPU
 ``XLA_FLAGS`` before the XLA backend starts; importing :mod:`qpjax` first does
 that. jaxlib 0.11 no longer knows the flag and aborts on it, so it is set only
 for the jaxlib releases that have it (< 0.11). If jax was imported and used
-before qpjax, set ``XLA_FLAGS=--xla_cpu_use_fusion_emitters=false`` yourself.
+before qpjax, set ``XLA_FLAGS=--xla_cpu_use_fusion_emitters=false`` yourself;
+importing qpjax after jax started its backends without the flag warns once
+(``RuntimeWarning``), since the slowdown is otherwise silent.
 
 **Headless rendering.** On Linux without ``DISPLAY``, ``MUJOCO_GL`` defaults to
 ``egl`` (MuJoCo's offscreen renderer through EGL, used by ``envs.GymEnv.render``)
@@ -19,6 +21,7 @@ as on a GPU node without ``libEGL``). A value already set is kept.
 import ctypes.util
 import os
 import sys
+import warnings
 from importlib import metadata
 
 _FLAG = "--xla_cpu_use_fusion_emitters=false"
@@ -32,10 +35,24 @@ def _jaxlib_knows_flag() -> bool:
     return (major, minor) < (0, 11)
 
 
+def _backends_started() -> bool:
+    """Whether jax has already created its XLA backends (then ``XLA_FLAGS`` is read)."""
+    bridge = sys.modules.get("jax._src.xla_bridge")
+    return bool(bridge is not None and getattr(bridge, "_backends", None))
+
+
 def ensure_cpu_flags() -> None:
     flags = os.environ.get("XLA_FLAGS", "")
     if "xla_cpu_use_fusion_emitters" not in flags and _jaxlib_knows_flag():
         os.environ["XLA_FLAGS"] = (flags + " " + _FLAG).strip()
+        if _backends_started():
+            warnings.warn(
+                f"jax started its backends before qpjax was imported, without {_FLAG}: MJX on the CPU now runs "
+                "30-2000x slower (XLA_FLAGS shows the flag, but it is read only when jax starts). Import qpjax "
+                f"before using jax, or set XLA_FLAGS={_FLAG} in the environment.",
+                RuntimeWarning,
+                stacklevel=3,
+            )
 
 
 def ensure_headless_gl() -> None:
