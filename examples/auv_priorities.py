@@ -51,6 +51,10 @@ def main():
         return d, (d.qpos, d.qvel, cmd.joint_force, cmd.status)
 
     d0 = controller.make_data(qpos=np.array([0, 0, -1.0, 1, 0, 0, 0]))
+    print(
+        f"compiling and running {steps} control steps (the first call compiles: tens of seconds on a CPU)...",
+        flush=True,
+    )
     qpos, qvel, f, status = map(np.asarray, jax.jit(lambda d: jax.lax.scan(control, d, None, length=steps)[1])(d0))
     lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
     print(

@@ -25,7 +25,6 @@ from PIL import Image
 
 import envs  # noqa: F401  (MUJOCO_GL, XLA flags)
 
-DOCS = Path(__file__).resolve().parents[1] / "docs"
 # core env, the observation entries holding the pose error the action acts on, gain,
 # camera (distance, azimuth, elevation), output file
 SETTINGS = {
@@ -86,13 +85,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--env", choices=sorted(SETTINGS), default="arm")
     ap.add_argument("--episodes", type=int, default=2)
-    ap.add_argument("--out", default=None)
+    ap.add_argument("--out", default=None, help="GIF path (default: <env>.gif in the working directory)")
     args = ap.parse_args(argv)
+    print(f"compiling and running {args.episodes} episodes of {args.env} (a minute or more on a CPU)...", flush=True)
     core, qpos, success, target = rollout(args.env, episodes=args.episodes)
     _, _, _, camera, fname = SETTINGS[args.env]
     every = max(1, int(round(0.04 / core.env.control_dt)))  # 25 frames per second
     frames = render(core, qpos, target, camera, every)
-    out = Path(args.out) if args.out else DOCS / fname
+    out = Path(args.out) if args.out else Path(fname)
     out.parent.mkdir(parents=True, exist_ok=True)
     frames[0].save(out, save_all=True, append_images=frames[1:], duration=40, loop=0, optimize=True)
     print(f"{out}: {len(frames)} frames; success at the last step of each episode: {success[:, -1].tolist()}")

@@ -86,6 +86,10 @@ def main(argv=None):
         return d, out
 
     run = jax.jit(lambda d: jax.lax.scan(step, d, None, length=steps)[1])
+    print(
+        f"compiling the {steps}-step rollout of {args.batch} controlled arms (about a minute on 2 CPU cores)...",
+        flush=True,
+    )
     t0 = time.perf_counter()
     compiled = run.lower(data).compile()
     t1 = time.perf_counter()
