@@ -16,6 +16,7 @@ from qpjax.variables import JOINT_VELOCITY
 @params_type
 class BodyVelocityLimitParams(NamedTuple):
     maximum: jax.Array  # (6,) |twist| bound, in the reference frame
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 class BodyVelocityConstraint(Constraint):

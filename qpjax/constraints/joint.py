@@ -34,11 +34,13 @@ from qpjax.variables import JOINT_FORCE, JOINT_VELOCITY
 class JointRangeParams(NamedTuple):
     lower: jax.Array  # (k,)
     upper: jax.Array  # (k,)
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 @params_type
 class JointLimitParams(NamedTuple):
     maximum: jax.Array  # (k,), symmetric: |·| <= maximum
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 def _joint_ids(ctx: BuildContext, idx):

@@ -16,11 +16,13 @@ from qpjax.variables import JOINT_FORCE
 class ThrustLimitParams(NamedTuple):
     lower: jax.Array  # (nt,)
     upper: jax.Array  # (nt,)
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 @params_type
 class ThrustRateParams(NamedTuple):
     maximum: jax.Array  # (nt,) per second
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 class ThrustLimitConstraint(Constraint):

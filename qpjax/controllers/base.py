@@ -136,9 +136,9 @@ def default_params(spec: ControllerSpec, ctx) -> dict:
     params = {}
     for name, entry in spec.tasks.items():
         p = entry.task.default_params(ctx)
-        params[name] = p._replace(weight=np.asarray(spec.default_weights[name], np.float64))
+        params[name] = p._replace(weight=np.asarray(spec.default_weights[name], np.float64), active=np.asarray(1.0))
     for name, c in spec.constraints.items():
-        params[name] = c.default_params(ctx)
+        params[name] = c.default_params(ctx)._replace(active=np.asarray(1.0))
     return params
 
 
@@ -180,21 +180,30 @@ class LoweredHierarchy(NamedTuple):
 
 
 def lower(spec: ControllerSpec, variables: Variables, params: dict, state, equalities=()) -> LoweredHierarchy:
-    """Lower every task and constraint to hierarchy terms over the stacked variables."""
+    """Lower every task and constraint to hierarchy terms over the stacked variables.
+
+    An element whose ``params.active`` is 0 contributes no rows: a task's rows
+    become ``0 · x ≈ 0`` (no cost, nothing frozen for the levels below), a
+    constraint's ``0 · x ≤ +inf`` (no constraint); a level left with no active
+    task is then solved by the levels above's answer. The flag is traced, so
+    switching an element on or off never recompiles."""
     dtype = state.kin.pos.dtype
     prioritized = []
     for name, entry in spec.tasks.items():
+        on = jnp.asarray(params[name].active) > 0
         for term in entry.task.terms(params[name], state):
             m = term.b.shape[0]
-            A = variables.assemble(term.blocks, m, dtype)
+            A = jnp.where(on, variables.assemble(term.blocks, m, dtype), 0.0)
             prio = entry.priority + term.local_priority
-            prioritized.append((prio, LeastSquares(A, term.b, term.weight)))
+            prioritized.append((prio, LeastSquares(A, jnp.where(on, term.b, 0.0), term.weight)))
     if not prioritized:
         raise ConfigurationError("the controller has no task")
     inequalities = []
     for name, c in spec.constraints.items():
+        on = jnp.asarray(params[name].active) > 0
         rows = c.rows(params[name], state)
-        inequalities.append(Inequality(variables.assemble(rows.blocks, rows.h.shape[0], dtype), rows.h))
+        G = jnp.where(on, variables.assemble(rows.blocks, rows.h.shape[0], dtype), 0.0)
+        inequalities.append(Inequality(G, jnp.where(on, rows.h, jnp.inf)))
     return LoweredHierarchy(levels_by_priority(prioritized), inequalities, tuple(equalities))
 
 

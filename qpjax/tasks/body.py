@@ -30,6 +30,7 @@ class BodyVelocityParams(NamedTuple):
     target: jax.Array  # (6,) twist [v; ω] in the reference frame
     weight: jax.Array
     selection: jax.Array  # (6,)
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 @params_type
@@ -39,6 +40,7 @@ class BodyPositionParams(NamedTuple):
     gain: jax.Array  # () or (3,), 1/s
     weight: jax.Array
     selection: jax.Array  # (3,)
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 @params_type
@@ -48,6 +50,7 @@ class BodyOrientationParams(NamedTuple):
     gain: jax.Array
     weight: jax.Array
     selection: jax.Array  # (3,)
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 @params_type
@@ -61,6 +64,7 @@ class BodyPoseParams(NamedTuple):
     position_weight: jax.Array
     orientation_weight: jax.Array
     selection: jax.Array  # (6,)
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 @params_type
@@ -68,6 +72,7 @@ class BodyAccelerationParams(NamedTuple):
     target: jax.Array  # (6,) spatial acceleration [a; α] in the reference frame
     weight: jax.Array
     selection: jax.Array
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 @params_type
@@ -75,6 +80,7 @@ class BodyForceParams(NamedTuple):
     target: jax.Array  # (6,) wrench [f; τ] in the reference frame, applied by the body
     weight: jax.Array
     selection: jax.Array
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 def _f(x):

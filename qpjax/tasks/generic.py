@@ -19,6 +19,7 @@ class GenericParams(NamedTuple):
     user: Any  # the pytree handed to the user function
     weight: jax.Array
     selection: jax.Array  # (rows,)
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 class GenericTask(Task):

@@ -23,6 +23,7 @@ class JointPositionParams(NamedTuple):
     gain: jax.Array  # () or (k,), 1/s
     weight: jax.Array
     selection: jax.Array  # (k,)
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 @params_type
@@ -30,6 +31,7 @@ class JointTargetParams(NamedTuple):
     target: jax.Array  # (k,) velocity, acceleration or force
     weight: jax.Array
     selection: jax.Array  # (k,)
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 class _JointTask(Task):

@@ -35,6 +35,7 @@ class VehicleForceParams(NamedTuple):
     target: jax.Array  # (6,) wrench [f; τ] in the reference frame
     weight: jax.Array
     selection: jax.Array  # (6,)
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 @params_type
@@ -45,6 +46,7 @@ class VehicleVelocityParams(NamedTuple):
     quadratic_damping: jax.Array  # (6,) drag feed-forward D₂ |v*| v*
     weight: jax.Array
     selection: jax.Array  # (6,)
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 @params_type
@@ -56,11 +58,13 @@ class VehiclePoseParams(NamedTuple):
     feedforward: jax.Array  # (6,) wrench added to the PD's, reference frame
     weight: jax.Array
     selection: jax.Array  # (6,)
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 @params_type
 class LeastThrustParams(NamedTuple):
     weight: jax.Array
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 @dataclass
