@@ -1,5 +1,7 @@
-"""Controllers: a builder (static tasks, constraints, priorities) that returns a
-pure ``solve(params, data) -> command``."""
+"""Controllers: a builder (static tasks, constraints, priorities) whose
+``build()`` returns what users keep, a controller with the pure
+``solve(params, data) -> command`` (its classes, ``Built…``, are not part of
+the names to import)."""
 
 from qpjax.controllers.auv import AUVCommand, AUVController, BuiltAUVController
 from qpjax.controllers.kinematic_tree import BuiltKinematicTreeController, KinematicTreeCommand, KinematicTreeController
@@ -7,8 +9,6 @@ from qpjax.controllers.kinematic_tree import BuiltKinematicTreeController, Kinem
 __all__ = [
     "AUVCommand",
     "AUVController",
-    "BuiltAUVController",
-    "BuiltKinematicTreeController",
     "KinematicTreeCommand",
     "KinematicTreeController",
 ]
