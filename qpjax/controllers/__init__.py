@@ -3,8 +3,8 @@
 ``solve(params, data) -> command`` (its classes, ``Built…``, are not part of
 the names to import)."""
 
-from qpjax.controllers.auv import AUVCommand, AUVController, BuiltAUVController
-from qpjax.controllers.kinematic_tree import BuiltKinematicTreeController, KinematicTreeCommand, KinematicTreeController
+from qpjax.controllers.auv import AUVCommand, AUVController
+from qpjax.controllers.kinematic_tree import KinematicTreeCommand, KinematicTreeController
 
 __all__ = [
     "AUVCommand",
