@@ -10,6 +10,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+import envs  # noqa: E402, F401  (registers the qpjax/ Gymnasium ids)
 import qpjax  # noqa: E402
 from qpjax import constraints, models, tasks  # noqa: E402
 
