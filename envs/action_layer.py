@@ -219,3 +219,9 @@ class TaskSpaceEnv:
         return s.replace(
             metrics=dict(s.metrics, qp_solved=solved), info=dict(s.info, qp_status=cmd.status.astype(jnp.int32))
         )
+
+
+def base_env(core):
+    """The task env under a :class:`TaskSpaceEnv` (its episode length, control
+    period, model), or ``core`` itself."""
+    return core.env if isinstance(core, TaskSpaceEnv) else core

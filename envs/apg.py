@@ -26,6 +26,7 @@ import optax
 
 import envs
 from envs import training
+from envs.action_layer import base_env
 
 
 def init_policy(key, sizes: tuple[int, ...], dtype=jnp.float32) -> list:
@@ -49,22 +50,17 @@ def policy(params: list, obs: jax.Array) -> jax.Array:
     return jnp.tanh(h @ W + b)
 
 
-def _episode_over(env, state):
-    base = env.env if isinstance(env, envs.TaskSpaceEnv) else env
-    return (state.info["t"] >= base.episode_steps) | (state.done > 0)
-
-
 def make_functions(env, horizon: int, num_envs: int, num_eval_envs: int):
     """``(reset, loss_and_grad, evaluate)``, jitted: the batched reset, the window's
     loss with its gradient and the carried states, and the deterministic
     evaluation's success rate and mean position error."""
-    base = env.env if isinstance(env, envs.TaskSpaceEnv) else env
+    episode_steps = base_env(env).episode_steps
     step = jax.vmap(env.step)
     reset = jax.vmap(env.reset)
 
     def restart(state, key):
         fresh = reset(jax.random.split(key, num_envs))
-        over = _episode_over(env, state)
+        over = (state.info["t"] >= episode_steps) | (state.done > 0)
         return jax.tree.map(lambda a, b: jnp.where(over.reshape(over.shape + (1,) * (a.ndim - 1)), a, b), fresh, state)
 
     def window(params, state):
@@ -85,13 +81,13 @@ def make_functions(env, horizon: int, num_envs: int, num_eval_envs: int):
 
     @jax.jit
     def evaluate(params, key):
-        s = jax.vmap(env.reset)(jax.random.split(key, num_eval_envs))
+        s = reset(jax.random.split(key, num_eval_envs))
 
         def body(s, _):
-            s = jax.vmap(env.step)(s, policy(params, s.obs))
+            s = step(s, policy(params, s.obs))
             return s, s.metrics["position_error"]
 
-        s, errors = jax.lax.scan(body, s, None, base.episode_steps)
+        s, errors = jax.lax.scan(body, s, None, episode_steps)
         return jnp.mean(s.metrics["success"]), jnp.mean(errors)
 
     return jax.jit(lambda key: reset(jax.random.split(key, num_envs))), loss_and_grad, evaluate

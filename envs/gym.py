@@ -28,7 +28,7 @@ from gymnasium.vector import AutoresetMode
 from mujoco import mjx
 
 import qpjax
-from envs.action_layer import TaskSpaceEnv
+from envs.action_layer import base_env
 from envs.auv_station_keeping import THRUST_SCALE, AUVStationKeeping
 from qpjax.errors import ConfigurationError, ShapeError
 
@@ -43,10 +43,6 @@ def _key(np_random) -> jax.Array:
     return jax.random.PRNGKey(int(np_random.integers(0, 2**31 - 1)))
 
 
-def _base(core):
-    return core.env if isinstance(core, TaskSpaceEnv) else core
-
-
 class GymEnv(gymnasium.Env):
     """One env of a pure JAX core (``ArmReach``, ``AUVStationKeeping``, or a
     :class:`~envs.action_layer.TaskSpaceEnv`) as a ``gymnasium.Env``."""
@@ -59,7 +55,7 @@ class GymEnv(gymnasium.Env):
         self.core = core
         self.observation_space, self.action_space = _boxes(core)
         self.render_mode = render_mode
-        self.metadata = dict(self.metadata, render_fps=int(round(1.0 / _base(core).control_dt)))
+        self.metadata = dict(self.metadata, render_fps=int(round(1.0 / base_env(core).control_dt)))
         self._reset = jax.jit(core.reset)
         self._step = jax.jit(core.step)
         self._size = (height, width)
@@ -79,7 +75,7 @@ class GymEnv(gymnasium.Env):
             raise ShapeError(f"action has shape {action.shape}; expected {self.action_space.shape}")
         self.state = self._step(self.state, jnp.asarray(action))
         s = self.state
-        truncated = bool(s.info["t"] >= _base(self.core).episode_steps)
+        truncated = bool(s.info["t"] >= base_env(self.core).episode_steps)
         return (np.asarray(s.obs, np.float32), float(s.reward), bool(s.done), truncated, self._info(s))
 
     def _info(self, s):
@@ -91,7 +87,7 @@ class GymEnv(gymnasium.Env):
     def render(self):
         if self.render_mode != "rgb_array" or self.state is None:
             return None
-        model = _base(self.core).model
+        model = base_env(self.core).model
         if self._renderer is None:
             self._renderer = mujoco.Renderer(model, *self._size)
             self._data = mujoco.MjData(model)
@@ -130,7 +126,7 @@ class GymVectorEnv(gymnasium.vector.VectorEnv):
         self.single_observation_space, self.single_action_space = _boxes(core)
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, num_envs)
-        episode_steps = _base(core).episode_steps
+        episode_steps = base_env(core).episode_steps
 
         def reset(keys):
             return jax.vmap(core.reset)(keys)

@@ -16,6 +16,7 @@ import time
 import jax
 
 import envs
+from envs.action_layer import base_env
 from envs.brax_training import wrap_for_brax_training
 
 # PPO budgets: "tiny" for the test, "small" for a CPU (minutes), "full" for one GPU
@@ -114,7 +115,7 @@ def train(
         cfg["num_timesteps"] = int(timesteps)
     hyper = dict(HYPERPARAMETERS, **(ppo_kwargs or {}))
     env = envs.make_core(env_name, **(env_kwargs or {}))
-    base = env.env if isinstance(env, envs.TaskSpaceEnv) else env
+    base = base_env(env)
     curve = []
     t0 = time.perf_counter()
     bar = None
