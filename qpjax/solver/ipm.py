@@ -111,6 +111,14 @@ def _floor(v):
     return jnp.maximum(v, FLOOR_F32 if jnp.finfo(v.dtype).bits <= 32 else jnp.sqrt(eps))
 
 
+def _shifted(Q, proximal):
+    return (
+        Q
+        if proximal is None or (isinstance(proximal, float) and proximal == 0.0)
+        else Q + proximal * jnp.eye(Q.shape[0], dtype=Q.dtype)
+    )
+
+
 def initialize(Q, q, G, h) -> IPMState:
     """CVXOPT's start: ``x`` minimises ``½xᵀQx + qᵀx + ½|Gx − h|²``, then the
     residual ``Gx − h`` shifted into the positive orthant for ``s`` and ``z``."""
@@ -124,13 +132,13 @@ def initialize(Q, q, G, h) -> IPMState:
     return IPMState(x, _keep_positive(s), _keep_positive(z))
 
 
-def _step(Q, q, G, h, state: IPMState) -> IPMState:
+def _step(Q, q, G, h, state: IPMState, proximal=0.0) -> IPMState:
     x, s, z = state
     s, z = _floor(s), _floor(z)
     p = s.shape[0]
     r_x = _mv(Q, x) + q + _mtv(G, z)
     r_z = _mv(G, x) + s - h
-    w, L = kkt_factor(Q, G, s, z)
+    w, L = kkt_factor(_shifted(Q, proximal), G, s, z)
     # predictor (affine scaling)
     dx_a, ds_a, dz_a = reduced_solve(G, s, z, w, L, r_x, s * z, r_z)
     alpha_a = jnp.minimum(_max_step(s, ds_a), _max_step(z, dz_a))
@@ -155,7 +163,7 @@ def residual(Q, q, G, h, state: IPMState) -> jax.Array:
     return jnp.maximum(jnp.maximum(jnp.max(jnp.abs(r_x)), jnp.max(jnp.abs(r_z))), jnp.sum(s * z) / s.shape[0])
 
 
-def solve(Q, q, G, h, iterations: int, tolerance: float | None = None) -> IPMState:
+def solve(Q, q, G, h, iterations: int, tolerance: float | None = None, proximal: float = 0.0) -> IPMState:
     """Predictor-corrector steps from :func:`initialize`.
 
     Args:
@@ -165,12 +173,12 @@ def solve(Q, q, G, h, iterations: int, tolerance: float | None = None) -> IPMSta
         tolerance: stop once :func:`residual` is below it. Under ``vmap`` the loop
             then runs until the slowest problem stops (finished ones stay put).
     """
-    state = initialize(Q, q, G, h)
+    state = initialize(_shifted(Q, proximal), q, G, h)
     if tolerance is None:
 
         def body(_, carry):
             st, best, best_r = carry
-            st = _step(Q, q, G, h, st)
+            st = _step(Q, q, G, h, st, proximal)
             r = residual(Q, q, G, h, st)
             better = r <= best_r  # NaN compares False: a NaN iterate never replaces a finite one
             best = jax.tree.map(lambda a, b: jnp.where(better, a, b), st, best)
@@ -184,7 +192,7 @@ def solve(Q, q, G, h, iterations: int, tolerance: float | None = None) -> IPMSta
         k, st = carry
         return (k < iterations) & (residual(Q, q, G, h, st) > tolerance)
 
-    return jax.lax.while_loop(cond, lambda c: (c[0] + 1, _step(Q, q, G, h, c[1])), (0, state))[1]
+    return jax.lax.while_loop(cond, lambda c: (c[0] + 1, _step(Q, q, G, h, c[1], proximal)), (0, state))[1]
 
 
 def centre(Q, q, G, h, state: IPMState, kappa: float, iterations: int) -> IPMState:

@@ -45,7 +45,7 @@ class QPSolution(NamedTuple):
     y: jax.Array
 
 
-def _pdip(Q, q, C, d, G, h, iterations, tolerance):
+def _pdip(Q, q, G, h, C, d, iterations, tolerance):
     # solver_tol = 0 never stops early: exactly `iterations` steps per problem.
     x, s, z, y, _, _ = qpax.solve_qp(
         Q,
@@ -61,7 +61,7 @@ def _pdip(Q, q, C, d, G, h, iterations, tolerance):
     return QPSolution(x, s, z, y)
 
 
-def _kkt_solve(Q, q, C, d, proximal):
+def _kkt_solve(Q, q, C, d, proximal):  # no inequalities: (Q, q, C, d) of (Q, q, G, h, C, d)
     """Equality-constrained (or unconstrained) QP by one linear solve.
 
     Unconstrained, ``Q + ρI`` is factored once and two steps of iterative
@@ -81,12 +81,12 @@ def _kkt_solve(Q, q, C, d, proximal):
 
 
 @partial(jax.custom_vjp, nondiff_argnums=(6, 7, 8))
-def _solve_ineq(Q, q, C, d, G, h, iterations, tolerance, kappa):
-    return _pdip(Q, q, C, d, G, h, iterations, tolerance)
+def _solve_ineq(Q, q, G, h, C, d, iterations, tolerance, kappa):
+    return _pdip(Q, q, G, h, C, d, iterations, tolerance)
 
 
-def _solve_ineq_fwd(Q, q, C, d, G, h, iterations, tolerance, kappa):
-    sol = _pdip(Q, q, C, d, G, h, iterations, tolerance)
+def _solve_ineq_fwd(Q, q, G, h, C, d, iterations, tolerance, kappa):
+    sol = _pdip(Q, q, G, h, C, d, iterations, tolerance)
     # Stop relaxing once the relaxed KKT residual is at the dtype's noise level:
     # Newton steps past that point drift to NaN in float32.
     relax_tol = 1e-11 if jnp.finfo(Q.dtype).bits > 32 else 1e-5
@@ -138,7 +138,7 @@ def _solve_ineq_bwd(iterations, tolerance, kappa, res, cotangent):
     dC = jnp.outer(dnu, xr) + jnp.outer(yr, dx)
     # A failed solve must not poison every gradient of a batch: its gradients are zero.
     clean = lambda a: jnp.where(jnp.isfinite(a), a, 0.0)
-    return tuple(clean(a) for a in (dQ, dx, dC, -dnu, dG, -dlam_t))
+    return tuple(clean(a) for a in (dQ, dx, dG, -dlam_t, dC, -dnu))
 
 
 _solve_ineq.defvjp(_solve_ineq_fwd, _solve_ineq_bwd)
@@ -179,16 +179,17 @@ def _active_set_adjoint(Q, G, s, z, g, rank_tolerance):
     return dx, dlam_t, jnp.where(active, z, 0.0)
 
 
-@partial(jax.custom_vjp, nondiff_argnums=(4, 5, 6, 7))
-def _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance):
+@partial(jax.custom_vjp, nondiff_argnums=(4, 5, 6, 7, 8))
+def _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance, proximal):
     Q = 0.5 * (Q + Q.T)  # as qpax does: the cost sees the symmetric part of Q only
-    st = ipm.solve(Q, q, G, h, iterations, tolerance)
+    st = ipm.solve(Q, q, G, h, iterations, tolerance, proximal)
     return QPSolution(st.x, st.s, st.z, jnp.zeros((0,), Q.dtype))
 
 
-def _solve_ipm_fwd(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance):
+def _solve_ipm_fwd(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance, proximal):
     Q = 0.5 * (Q + Q.T)
-    st = ipm.solve(Q, q, G, h, iterations, tolerance)
+    st = ipm.solve(Q, q, G, h, iterations, tolerance, proximal)
+    Q = Q + proximal * jnp.eye(Q.shape[0], dtype=Q.dtype)
     sol = QPSolution(st.x, st.s, st.z, jnp.zeros((0,), Q.dtype))
     if kappa is None:
         return sol, (G, st.x, st.s, st.z, Q)
@@ -201,7 +202,7 @@ def _solve_ipm_fwd(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance):
     return sol, (G, xr, sr, zr, Q)
 
 
-def _solve_ipm_bwd(iterations, tolerance, kappa, rank_tolerance, res, cotangent):
+def _solve_ipm_bwd(iterations, tolerance, kappa, rank_tolerance, proximal, res, cotangent):
     """As :func:`_solve_ineq_bwd` without equalities. ``kappa=None``: the exact
     active-set adjoint (:func:`_active_set_adjoint`); else ``H dx = −ḡ`` with
     ``H = Q + Gᵀ diag(z/s) G`` at the point relaxed to ``s∘z = κ`` and
@@ -251,10 +252,10 @@ def solve_qp(
     """
     if G.shape[0] == 0:
         return _kkt_solve(Q, q, C, d, proximal)
-    Q = Q + proximal * jnp.eye(Q.shape[0], dtype=Q.dtype)
     if backend == "ipm" and C.shape[0] == 0:
-        return _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance)
-    return _solve_ineq(Q, q, C, d, G, h, iterations, tolerance, 1e-8 if kappa is None else kappa)
+        return _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance, proximal)
+    Q = Q + proximal * jnp.eye(Q.shape[0], dtype=Q.dtype)
+    return _solve_ineq(Q, q, G, h, C, d, iterations, tolerance, 1e-8 if kappa is None else kappa)
 
 
 def kkt_residual(Q, q, G, h, C, d, sol: QPSolution) -> jax.Array:
