@@ -188,7 +188,7 @@ def controller_fuzz(states, seed):
 
 
 def env_fuzz(steps, seed):
-    from envs import ArmReach, AUVStationKeeping
+    from qpjax.envs import ArmReach, AUVStationKeeping
 
     rows = []
     for env in (AUVStationKeeping(), ArmReach()):

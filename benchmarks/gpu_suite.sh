@@ -27,6 +27,9 @@ run() {  # run LIMIT_S CMD...: one measurement under its own time limit (warp's 
   timeout "$limit" "$@" 2>&1 | grep --line-buffered -v "^Module " | tee -a "$log"
 }
 
+# run from the checkout without installing: envs/ is the package qpjax.envs
+python3 -c "import qpjax.envs" 2>/dev/null || ln -sfn ../envs qpjax/envs
+
 batches="1 1024 16384 65536"
 case "$1" in
   bench)

@@ -1,4 +1,4 @@
-"""Analytic policy gradient through MJX and the QP action layer (:mod:`envs.apg`),
+"""Analytic policy gradient through MJX and the QP action layer (:mod:`qpjax.envs.apg`),
 several seeds, written like :mod:`benchmarks.train_ppo` so that the two are
 compared on one scale (eval success vs env steps and wall time):
 
@@ -16,7 +16,7 @@ from pathlib import Path
 
 from benchmarks.common import RESULTS, environment
 from benchmarks.train_ppo import EPISODE_SECONDS, VARIANTS, plot, print_summary, summarize
-from envs import apg, training
+from qpjax.envs import apg, training
 
 
 def main(argv=None) -> int:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.common import RESULTS, environment
-from envs import training
+from qpjax.envs import training
 
 # name -> (registered core, keyword arguments of envs.make_core[, PPO overrides])
 VARIANTS = {

@@ -26,11 +26,11 @@ a :class:`GymVectorEnv` on the device.
 import gymnasium  # noqa: E402
 
 import qpjax  # noqa: F401  (XLA flags and MUJOCO_GL before jax and mujoco start)
-from envs.action_layer import ArmTwistLayer, AUVVelocityLayer, TaskSpaceEnv  # noqa: E402
-from envs.arm_reach import ArmReach  # noqa: E402
-from envs.auv_station_keeping import AUVStationKeeping  # noqa: E402
-from envs.gym import GymEnv, GymVectorEnv, TaskSpaceAction, TaskSpaceVectorAction  # noqa: E402
-from envs.state import State  # noqa: E402
+from qpjax.envs.action_layer import ArmTwistLayer, AUVVelocityLayer, TaskSpaceEnv  # noqa: E402
+from qpjax.envs.arm_reach import ArmReach  # noqa: E402
+from qpjax.envs.auv_station_keeping import AUVStationKeeping  # noqa: E402
+from qpjax.envs.gym import GymEnv, GymVectorEnv, TaskSpaceAction, TaskSpaceVectorAction  # noqa: E402
+from qpjax.envs.state import State  # noqa: E402
 from qpjax.errors import ConfigurationError
 
 __all__ = [

@@ -5,7 +5,7 @@ A *layer* is static structure (a built controller and how an action maps to its
 params) plus one pure function, :meth:`command`: ``(state, action) ->
 (env command, controller command)``. :class:`TaskSpaceEnv` composes a layer
 with a core env into a new core env (same ``reset``/``step`` interface, for
-brax's trainer and :mod:`envs.gym`). The controller's status goes to
+brax's trainer and :mod:`qpjax.envs.gym`). The controller's status goes to
 ``metrics["qp_solved"]`` (1 when every level was solved) and
 ``info["qp_status"]``; when the QP fails the controller's safe fallback is
 applied (arm: zero joint velocity with gravity compensation; AUV: zero thrust).
@@ -31,15 +31,16 @@ import jax.numpy as jnp
 import numpy as np
 
 import qpjax
-from envs.arm_reach import ArmReach
-from envs.auv_station_keeping import AUVStationKeeping
-from envs.state import State
 from qpjax import constraints, tasks
+from qpjax.envs.arm_reach import ArmReach
+from qpjax.envs.auv_station_keeping import AUVStationKeeping
+from qpjax.envs.common import TaskEnv
+from qpjax.envs.state import State
 from qpjax.errors import ConfigurationError
 
 
 class ArmTwistLayer:
-    """TCP twist actions for :class:`envs.ArmReach` (module docstring).
+    """TCP twist actions for :class:`qpjax.envs.ArmReach` (module docstring).
 
     Args:
         env: the ArmReach env (its model and control period are used).
@@ -98,7 +99,7 @@ class ArmTwistLayer:
 
 
 class AUVVelocityLayer:
-    """Surge, sway, heave and yaw actions for :class:`envs.AUVStationKeeping` over
+    """Surge, sway, heave and yaw actions for :class:`qpjax.envs.AUVStationKeeping` over
     a level that keeps the vehicle level (module docstring).
 
     Level 0: roll and pitch to zero (``BodyPoseTask`` of the hull, orientation
@@ -181,13 +182,12 @@ class TaskSpaceEnv:
 
     def __init__(self, env, layer, **layer_kwargs):
         self.env = env
+        if not isinstance(env, TaskEnv):
+            raise TypeError(
+                "TaskSpaceEnv takes a task env (qpjax.envs.ArmReach, qpjax.envs.AUVStationKeeping), "
+                f"got {type(env).__name__}"
+            )
         self.layer = layer(env, **layer_kwargs) if isinstance(layer, type) else layer
-        if isinstance(env, ArmReach):
-            self._apply = env.step_torque
-        elif isinstance(env, AUVStationKeeping):
-            self._apply = env.step_thrust
-        else:
-            raise TypeError(f"TaskSpaceEnv takes an ArmReach or AUVStationKeeping env, got {type(env).__name__}")
 
     @property
     def action_size(self) -> int:
@@ -202,6 +202,11 @@ class TaskSpaceEnv:
         return self
 
     @property
+    def task_env(self) -> TaskEnv:
+        """The task env under the layer (its episode length, control period, model)."""
+        return self.env
+
+    @property
     def model(self):
         return self.env.model
 
@@ -214,14 +219,8 @@ class TaskSpaceEnv:
 
     def step(self, state: State, action: jax.Array) -> State:
         command, cmd = self.layer.command(state, action)
-        s = self._apply(state, command)
+        s = self.env.step_command(state, command)
         solved = (cmd.status == qpjax.Status.SOLUTION_FOUND).astype(s.reward.dtype)
         return s.replace(
             metrics=dict(s.metrics, qp_solved=solved), info=dict(s.info, qp_status=cmd.status.astype(jnp.int32))
         )
-
-
-def base_env(core):
-    """The task env under a :class:`TaskSpaceEnv` (its episode length, control
-    period, model), or ``core`` itself."""
-    return core.env if isinstance(core, TaskSpaceEnv) else core

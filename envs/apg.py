@@ -12,7 +12,7 @@ action layer's hierarchy (:mod:`qpjax.solver.qp`'s active-set gradient); the
 window's start state is a constant (short-horizon truncation, as in brax's
 APG trainer and SHAC). Evaluation runs the policy on ``num_eval_envs`` fresh
 episodes; success is the env's ``metrics["success"]`` at the last step, as in
-:mod:`envs.training`'s PPO evaluation, so the two are compared on one scale.
+:mod:`qpjax.envs.training`'s PPO evaluation, so the two are compared on one scale.
 """
 
 from __future__ import annotations
@@ -24,9 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-import envs
-from envs import training
-from envs.action_layer import base_env
+from qpjax import envs
+from qpjax.envs import training
 
 
 def init_policy(key, sizes: tuple[int, ...], dtype=jnp.float32) -> list:
@@ -54,7 +53,7 @@ def make_functions(env, horizon: int, num_envs: int, num_eval_envs: int):
     """``(reset, loss_and_grad, evaluate)``, jitted: the batched reset, the window's
     loss with its gradient and the carried states, and the deterministic
     evaluation's success rate and mean position error."""
-    episode_steps = base_env(env).episode_steps
+    episode_steps = env.task_env.episode_steps
     step = jax.vmap(env.step)
     reset = jax.vmap(env.reset)
 
@@ -110,7 +109,7 @@ def train(
     label: str | None = None,
 ) -> dict:
     """Train one policy by analytic policy gradient; returns a record like
-    :func:`envs.training.train`'s (curve of env steps, wall time, success,
+    :func:`qpjax.envs.training.train`'s (curve of env steps, wall time, success,
     mean position error; env steps and wall time to 90 % success)."""
     env = envs.make_core(env_name, **(env_kwargs or {}))
     key = jax.random.PRNGKey(seed)

@@ -6,7 +6,7 @@ Pure JAX core in brax / MuJoCo Playground form: ``reset(rng) -> State``,
 * **Action** ``a ∈ [-1, 1]⁷``: joint torques ``τ = a ⊙ τ_max`` (the motors'
   ``ctrlrange``: 87 N·m on joints 1–4, 12 N·m on 5–7), held for one control
   period of ``control_dt`` = 10 ms (5 physics steps of 2 ms). No gravity
-  compensation: a torque policy must learn it (see ``envs.action_layer`` for
+  compensation: a torque policy must learn it (see ``qpjax.envs.action_layer`` for
   the task-space action).
 * **Target**: the TCP pose at a random configuration ``q_home + U(-0.5, 0.5)``
   rad per joint (so it is reachable); the start is ``q_home + U(-0.1, 0.1)``.
@@ -29,15 +29,15 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
-from envs.common import clip_action, control_steps, finish_step
-from envs.state import State
 from qpjax import models, rotation
+from qpjax.envs.common import TaskEnv, control_steps, finish_step
+from qpjax.envs.state import State
 
 SUCCESS_POSITION = 0.01  # m
 SUCCESS_ORIENTATION = 0.1  # rad
 
 
-class ArmReach:
+class ArmReach(TaskEnv):
     """The arm-reaching task with joint-torque actions.
 
     Args:
@@ -45,8 +45,6 @@ class ArmReach:
         episode_seconds: episode length (s).
         target_range: half-width (rad) of the joint box the target pose is drawn from.
     """
-
-    backend = "mjx"
 
     def __init__(self, control_dt: float = 0.01, episode_seconds: float = 3.0, target_range: float = 0.5):
         self.model = models.panda()
@@ -59,18 +57,11 @@ class ArmReach:
         self.q_low = jnp.asarray(self.model.jnt_range[:, 0])
         self.q_high = jnp.asarray(self.model.jnt_range[:, 1])
         self.torque_max = jnp.asarray(self.model.actuator_ctrlrange[:, 1])
-
-    @property
-    def action_size(self) -> int:
-        return self.model.nu
+        self.action_scale = self.torque_max
 
     @property
     def observation_size(self) -> int:
         return 30
-
-    @property
-    def unwrapped(self):
-        return self
 
     def tcp_pose(self, data: mjx.Data):
         return data.site_xpos[self.site], data.site_xmat[self.site].reshape(3, 3)
@@ -99,10 +90,7 @@ class ArmReach:
         }
         return State(data, obs, zero, zero, metrics, info)
 
-    def step(self, state: State, action: jax.Array) -> State:
-        return self.step_torque(state, clip_action(action) * self.torque_max)
-
-    def step_torque(self, state: State, torque: jax.Array) -> State:
+    def step_command(self, state: State, torque: jax.Array) -> State:
         """Step with joint torques in N·m (clamped to the motors' range by MuJoCo)."""
         data = state.pipeline_state.replace(ctrl=torque)
         data = jax.lax.fori_loop(0, self.n_substeps, lambda _, d: mjx.step(self.mjx_model, d), data)

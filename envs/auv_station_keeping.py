@@ -1,6 +1,6 @@
 """AUVStationKeeping: the shipped 8-thruster ROV reaches and holds a pose in a current.
 
-Pure JAX core in brax / MuJoCo Playground form, like :mod:`envs.arm_reach`.
+Pure JAX core in brax / MuJoCo Playground form, like :mod:`qpjax.envs.arm_reach`.
 
 * **Action** ``a ∈ [-1, 1]⁸``: thrusts ``f = 50 a`` N (clamped by MuJoCo to each
   thruster's range, −40 … 50 N), held for ``control_dt`` = 20 ms (2 physics steps).
@@ -27,16 +27,16 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from envs.common import clip_action, control_steps, finish_step
-from envs.state import State
 from qpjax import models, rotation
+from qpjax.envs.common import TaskEnv, control_steps, finish_step
+from qpjax.envs.state import State
 
 SUCCESS_POSITION = 0.1  # m
 SUCCESS_ORIENTATION = 0.1  # rad
 THRUST_SCALE = 50.0  # N per unit action
 
 
-class AUVStationKeeping:
+class AUVStationKeeping(TaskEnv):
     """Station keeping of the 8-thruster ROV with thrust actions.
 
     Args:
@@ -47,7 +47,7 @@ class AUVStationKeeping:
         yaw_range: half-width of the target yaw interval (rad).
     """
 
-    backend = "mjx"
+    action_scale = THRUST_SCALE
 
     def __init__(
         self,
@@ -66,16 +66,8 @@ class AUVStationKeeping:
         self.body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "hull")
 
     @property
-    def action_size(self) -> int:
-        return self.model.nu
-
-    @property
     def observation_size(self) -> int:
         return 24
-
-    @property
-    def unwrapped(self):
-        return self
 
     def physics_model(self, current: jax.Array) -> mjx.Model:
         """The MJX model with this episode's current as the medium velocity."""
@@ -108,10 +100,7 @@ class AUVStationKeeping:
         }
         return State(data, obs, zero, zero, metrics, info)
 
-    def step(self, state: State, action: jax.Array) -> State:
-        return self.step_thrust(state, clip_action(action) * THRUST_SCALE)
-
-    def step_thrust(self, state: State, thrust: jax.Array) -> State:
+    def step_command(self, state: State, thrust: jax.Array) -> State:
         """Step with thrusts in newtons (clamped to each thruster's range by MuJoCo)."""
         model = self.physics_model(state.info["current"])
         data = state.pipeline_state.replace(ctrl=thrust)

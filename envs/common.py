@@ -1,11 +1,51 @@
-"""What both env cores share: the control period in physics steps, and the end of
-a step (safe terminal on non-finite physics, success metrics, the new state)."""
+"""What both env cores share: the :class:`TaskEnv` base (raw actions as scaled
+commands, the hook the QP action layer steps through), the control period in
+physics steps, and the end of a step (safe terminal on non-finite physics,
+success metrics, the new state)."""
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 
 from qpjax.errors import ConfigurationError
+
+
+class TaskEnv:
+    """Base of the env cores (brax / MuJoCo Playground form: ``reset(rng) -> State``,
+    ``step(state, action) -> State``; jit and vmap them).
+
+    A raw action ``a ∈ [-1, 1]^nu`` is the command ``clip(a) ⊙ action_scale`` in
+    physical units (N·m, N), applied by :meth:`step_command`, which is also the
+    hook through which :class:`qpjax.envs.TaskSpaceEnv` applies a QP layer's command.
+    Subclasses set ``model``, ``control_dt``, ``episode_steps``,
+    ``action_scale`` and define ``reset``, ``step_command`` and
+    ``observation_size``."""
+
+    backend = "mjx"
+
+    @property
+    def action_size(self) -> int:
+        return self.model.nu
+
+    @property
+    def unwrapped(self):
+        return self
+
+    @property
+    def task_env(self) -> TaskEnv:
+        """The task env itself (a :class:`qpjax.envs.TaskSpaceEnv` returns the one it wraps)."""
+        return self
+
+    def step(self, state, action):
+        return self.step_command(state, clip_action(action) * self.action_scale)
+
+    def step_command(self, state, command):
+        """Step with ``command`` in physical units (N·m or N, clamped by MuJoCo)."""
+        raise NotImplementedError
+
+    def raw_action(self, command):
+        """The raw action that makes :meth:`step` apply ``command``."""
+        return command / self.action_scale
 
 
 def control_steps(model, control_dt: float, episode_seconds: float) -> tuple[int, int]:

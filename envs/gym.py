@@ -28,8 +28,6 @@ from gymnasium.vector import AutoresetMode
 from mujoco import mjx
 
 import qpjax
-from envs.action_layer import base_env
-from envs.auv_station_keeping import THRUST_SCALE, AUVStationKeeping
 from qpjax.errors import ConfigurationError, ShapeError
 
 
@@ -45,7 +43,7 @@ def _key(np_random) -> jax.Array:
 
 class GymEnv(gymnasium.Env):
     """One env of a pure JAX core (``ArmReach``, ``AUVStationKeeping``, or a
-    :class:`~envs.action_layer.TaskSpaceEnv`) as a ``gymnasium.Env``."""
+    :class:`~qpjax.envs.action_layer.TaskSpaceEnv`) as a ``gymnasium.Env``."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
@@ -55,7 +53,7 @@ class GymEnv(gymnasium.Env):
         self.core = core
         self.observation_space, self.action_space = _boxes(core)
         self.render_mode = render_mode
-        self.metadata = dict(self.metadata, render_fps=int(round(1.0 / base_env(core).control_dt)))
+        self.metadata = dict(self.metadata, render_fps=int(round(1.0 / core.task_env.control_dt)))
         self._reset = jax.jit(core.reset)
         self._step = jax.jit(core.step)
         self._size = (height, width)
@@ -75,7 +73,7 @@ class GymEnv(gymnasium.Env):
             raise ShapeError(f"action has shape {action.shape}; expected {self.action_space.shape}")
         self.state = self._step(self.state, jnp.asarray(action))
         s = self.state
-        truncated = bool(s.info["t"] >= base_env(self.core).episode_steps)
+        truncated = bool(s.info["t"] >= self.core.task_env.episode_steps)
         return (np.asarray(s.obs, np.float32), float(s.reward), bool(s.done), truncated, self._info(s))
 
     def _info(self, s):
@@ -87,7 +85,7 @@ class GymEnv(gymnasium.Env):
     def render(self):
         if self.render_mode != "rgb_array" or self.state is None:
             return None
-        model = base_env(self.core).model
+        model = self.core.task_env.model
         if self._renderer is None:
             self._renderer = mujoco.Renderer(model, *self._size)
             self._data = mujoco.MjData(model)
@@ -126,7 +124,7 @@ class GymVectorEnv(gymnasium.vector.VectorEnv):
         self.single_observation_space, self.single_action_space = _boxes(core)
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, num_envs)
-        episode_steps = base_env(core).episode_steps
+        episode_steps = core.task_env.episode_steps
 
         def reset(keys):
             return jax.vmap(core.reset)(keys)
@@ -174,16 +172,9 @@ class GymVectorEnv(gymnasium.vector.VectorEnv):
         return obs, reward, terminated, truncated, info
 
 
-def _raw_action(env, command):
-    """The raw normalized action that makes the env apply ``command`` (N·m or N)."""
-    if isinstance(env, AUVStationKeeping):
-        return command / THRUST_SCALE
-    return command / env.torque_max
-
-
 class TaskSpaceAction(gymnasium.ActionWrapper):
     """``gymnasium.ActionWrapper``: task-space actions through a QP layer
-    (``envs.ArmTwistLayer`` / ``envs.AUVVelocityLayer``) over a :class:`GymEnv`
+    (``qpjax.envs.ArmTwistLayer`` / ``qpjax.envs.AUVVelocityLayer``) over a :class:`GymEnv`
     with raw actions."""
 
     def __init__(self, env: gymnasium.Env, layer, **layer_kwargs):
@@ -198,7 +189,7 @@ class TaskSpaceAction(gymnasium.ActionWrapper):
     def action(self, action):
         command, cmd = self._command(self.env.unwrapped.state, jnp.asarray(action, jnp.float32))
         self._status = int(cmd.status)
-        return np.asarray(_raw_action(self._core, command), np.float32)
+        return np.asarray(self._core.raw_action(command), np.float32)
 
     def step(self, action):
         obs, reward, terminated, truncated, info = super().step(action)
@@ -221,7 +212,7 @@ class TaskSpaceVectorAction(gymnasium.vector.VectorActionWrapper):
     def actions(self, actions):
         command, cmd = self._command(self.env.unwrapped.state, jnp.asarray(actions, jnp.float32))
         self._status = cmd.status
-        return _raw_action(self._core, command)
+        return self._core.raw_action(command)
 
     def step(self, actions):
         obs, reward, terminated, truncated, info = super().step(actions)

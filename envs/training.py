@@ -15,9 +15,8 @@ import time
 
 import jax
 
-import envs
-from envs.action_layer import base_env
-from envs.brax_training import wrap_for_brax_training
+from qpjax import envs
+from qpjax.envs.brax_training import wrap_for_brax_training
 
 # PPO budgets: "tiny" for the test, "small" for a CPU (minutes), "full" for one GPU
 CONFIGS = {
@@ -91,7 +90,7 @@ def train(
     label: str | None = None,
     with_params: bool = False,
 ):
-    """Train one PPO policy on ``envs.make_core(env_name, **env_kwargs)``.
+    """Train one PPO policy on ``qpjax.envs.make_core(env_name, **env_kwargs)``.
 
     Args:
         env_name: a registered core (``"AUVStationKeepingTwist"``); an action
@@ -115,7 +114,7 @@ def train(
         cfg["num_timesteps"] = int(timesteps)
     hyper = dict(HYPERPARAMETERS, **(ppo_kwargs or {}))
     env = envs.make_core(env_name, **(env_kwargs or {}))
-    base = base_env(env)
+    base = env.task_env
     curve = []
     t0 = time.perf_counter()
     bar = None

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 from PIL import Image
 
-import envs  # noqa: F401  (MUJOCO_GL, XLA flags)
+from qpjax import envs  # noqa: F401  (MUJOCO_GL, XLA flags)
 
 # core env, the observation entries holding the pose error the action acts on, gain,
 # camera (distance, azimuth, elevation), output file

@@ -12,7 +12,7 @@ importing qpjax after jax started its backends without the flag warns once
 (``RuntimeWarning``), since the slowdown is otherwise silent.
 
 **Headless rendering.** On Linux without ``DISPLAY``, ``MUJOCO_GL`` defaults to
-``egl`` (MuJoCo's offscreen renderer through EGL, used by ``envs.GymEnv.render``)
+``egl`` (MuJoCo's offscreen renderer through EGL, used by ``qpjax.envs.GymEnv.render``)
 when an EGL library is installed; mujoco reads it when first imported (and its
 import fails outright if ``MUJOCO_GL=egl`` names a library that is not there,
 as on a GPU node without ``libEGL``). A value already set is kept.

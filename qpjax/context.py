@@ -10,7 +10,7 @@ import numpy as np
 
 from qpjax import kinematics
 from qpjax.errors import ModelError
-from qpjax.kinematics import Frame, Kinematics
+from qpjax.kinematics import Frame, Kinematics, VehicleKinematics
 from qpjax.rotation import skew
 
 
@@ -69,6 +69,42 @@ class State(NamedTuple):
     """Traced quantities a task or constraint reads (one robot; vmapped for a batch)."""
 
     kin: Kinematics
+    dt: float
+
+
+@dataclass
+class VehicleContext(FrameRegistry):
+    """Static facts about the vehicle, shared by every task and constraint of an
+    :class:`qpjax.AUVController`.
+
+    Attributes:
+        model: the MuJoCo model.
+        dt: control period (s).
+        body, dof: the vehicle body and the first dof of its free joint.
+        thrusters, actuators, sites, gears: the thrusters (names, actuator and
+            site indices, gears), in the order of the thrust commands.
+        frames: every frame a task or constraint asked for, by name (static order).
+    """
+
+    model: mujoco.MjModel
+    dt: float
+    body: int
+    dof: int
+    thrusters: tuple[str, ...]
+    actuators: tuple[int, ...]
+    sites: tuple[int, ...]
+    gears: np.ndarray
+    frames: dict[str, Frame] = field(default_factory=dict)
+
+    @property
+    def nt(self) -> int:
+        return len(self.thrusters)
+
+
+class VehicleState(NamedTuple):
+    """Traced quantities a vehicle task or constraint reads (one vehicle)."""
+
+    kin: VehicleKinematics
     dt: float
 
 

@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from qpjax.errors import ModelError
+from qpjax.errors import ConfigurationError, ModelError
 
 
 class Frame(NamedTuple):
@@ -87,6 +87,63 @@ def joint_dofs(model: mujoco.MjModel, joints) -> tuple[list[int], list[int]]:
     if not ids:
         raise ModelError("the model has no hinge or slide joint to control")
     return [int(model.jnt_dofadr[j]) for j in ids], [int(model.jnt_qposadr[j]) for j in ids]
+
+
+class Thrusters(NamedTuple):
+    """A vehicle's thrusters in a model (:func:`vehicle_thrusters`)."""
+
+    body: int  # the vehicle body
+    dof: int  # first dof of its free joint
+    names: tuple[str, ...]  # actuator names, in the order of the thrust commands
+    actuators: tuple[int, ...]
+    sites: tuple[int, ...]  # each thruster's site (its z-axis the thrust direction with a unit gear)
+    gears: np.ndarray  # (nt, 6) actuator gears
+
+
+def _site_actuators(model: mujoco.MjModel) -> list[int]:
+    return [a for a in range(model.nu) if model.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_SITE)]
+
+
+def vehicle_thrusters(model: mujoco.MjModel, vehicle: str, thrusters=None) -> Thrusters:
+    """The vehicle body (it must have a free joint) and its thrusters: site
+    actuators by name (None: every site actuator of the model)."""
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, vehicle)
+    if body < 0:
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(1, model.nbody)]
+        raise ModelError(f"unknown vehicle body {vehicle!r}; bodies: {', '.join(names)}")
+    jnt = int(model.body_jntadr[body])
+    if model.body_jntnum[body] < 1 or model.jnt_type[jnt] != int(mujoco.mjtJoint.mjJNT_FREE):
+        raise ModelError(f"vehicle body {vehicle!r} must have a free joint (a floating base)")
+    site_acts = _site_actuators(model)
+    if thrusters is None:
+        acts = site_acts
+        if not acts:
+            raise ModelError("the model has no site actuator to use as a thruster")
+    else:
+        acts = []
+        for name in thrusters:
+            a = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+            if a < 0:
+                valid = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in site_acts]
+                raise ModelError(f"unknown thruster {name!r}; site actuators: {', '.join(valid)}")
+            if a not in site_acts:
+                raise ModelError(
+                    f"thruster {name!r} is not a site actuator (a thruster is an actuator "
+                    "on a site whose z-axis is the thrust direction)"
+                )
+            acts.append(a)
+        if len(set(acts)) != len(acts):
+            raise ConfigurationError(f"duplicate thrusters in {list(thrusters)}")
+    names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in acts)
+    gears = np.asarray(model.actuator_gear[acts], np.float64)
+    for n, g in zip(names, gears):
+        if np.linalg.norm(g[:3]) == 0:
+            raise ModelError(
+                f"thruster {n!r} has a zero thrust axis (gear {g.tolist()}); "
+                "use gear='0 0 1 0 0 0' to thrust along the site's z-axis"
+            )
+    sites = tuple(int(model.actuator_trnid[a, 0]) for a in acts)
+    return Thrusters(body, int(model.jnt_dofadr[jnt]), names, tuple(acts), sites, gears)
 
 
 def controller_model(model: mujoco.MjModel) -> mujoco.MjModel:

@@ -13,8 +13,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from mujoco import mjx
 
-import envs
 import qpjax
+from qpjax import envs
 
 pytestmark = pytest.mark.slow  # compile-heavy: the full suite only (`pytest -m "not slow"` skips it)
 
@@ -179,7 +179,7 @@ def test_layer_arguments_are_checked_early():
 
 
 def test_brax_autoreset_draws_fresh_states_only_where_episodes_end():
-    from envs.brax_training import wrap_for_brax_training
+    from qpjax.envs.brax_training import wrap_for_brax_training
 
     core = envs.make_core("AUVStationKeeping", episode_seconds=0.06)  # 3 control steps
     wrapped = wrap_for_brax_training(core, episode_length=3)

@@ -9,14 +9,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import envs
+from qpjax import envs
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "examples"))
 
 import tune_gains  # noqa: E402
 
-from envs import training  # noqa: E402
+from qpjax.envs import training  # noqa: E402
 
 pytestmark = pytest.mark.slow  # compile-heavy: the full suite only (`pytest -m "not slow"` skips it)
 
@@ -51,7 +51,7 @@ def test_tuning_gradient_matches_finite_differences():
 def test_apg_window_gradient_matches_finite_differences():
     """The analytic policy gradient of a 3-step window through MJX and the QP
     action layer (float64) against a central difference along a random direction."""
-    from envs import apg
+    from qpjax.envs import apg
 
     env = envs.make_core(
         "AUVStationKeepingTwist", episode_seconds=0.3, control_dt=0.1, layer_kwargs={"time_constant": 0.1}

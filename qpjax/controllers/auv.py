@@ -30,21 +30,14 @@ import numpy as np
 from mujoco import mjx
 
 from qpjax import kinematics
-from qpjax.controllers.base import (
-    ControllerBase,
-    as_arrays,
-    check_params,
-    default_params,
-    lower_and_solve,
-    make_data,
-    used_variables,
-)
-from qpjax.errors import ConfigurationError, ModelError
+from qpjax.context import VehicleContext, VehicleState
+from qpjax.controllers.base import BuiltController, ControllerBase, lower_and_solve, used_variables
+from qpjax.errors import ConfigurationError
 from qpjax.solver.linalg import full_precision
 from qpjax.solver.options import SolverOptions
 from qpjax.solver.status import Status
 from qpjax.tasks.body import BodyForceTask, BodyPoseTask, BodyVelocityTask
-from qpjax.tasks.vehicle import VehicleContext, VehicleForceTask, VehiclePoseTask, VehicleState, VehicleVelocityTask
+from qpjax.tasks.vehicle import VehicleForceTask, VehiclePoseTask, VehicleVelocityTask
 from qpjax.variables import JOINT_FORCE, Variables
 
 
@@ -53,10 +46,6 @@ class AUVCommand(NamedTuple):
     status: jax.Array
     num_levels_solved: jax.Array
     level_solved: jax.Array
-
-
-def _site_actuators(model):
-    return [a for a in range(model.nu) if model.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_SITE)]
 
 
 class AUVController(ControllerBase):
@@ -84,43 +73,8 @@ class AUVController(ControllerBase):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         if not (isinstance(dt, (int, float)) and dt > 0):
             raise ConfigurationError(f"dt must be a positive number of seconds, got {dt!r}")
-        body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, vehicle)
-        if body < 0:
-            names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(1, model.nbody)]
-            raise ModelError(f"unknown vehicle body {vehicle!r}; bodies: {', '.join(names)}")
-        jnt = int(model.body_jntadr[body])
-        if model.body_jntnum[body] < 1 or model.jnt_type[jnt] != int(mujoco.mjtJoint.mjJNT_FREE):
-            raise ModelError(f"vehicle body {vehicle!r} must have a free joint (a floating base)")
-        site_acts = _site_actuators(model)
-        if thrusters is None:
-            acts = site_acts
-            if not acts:
-                raise ModelError("the model has no site actuator to use as a thruster")
-        else:
-            acts = []
-            for name in thrusters:
-                a = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
-                if a < 0:
-                    valid = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in site_acts]
-                    raise ModelError(f"unknown thruster {name!r}; site actuators: {', '.join(valid)}")
-                if a not in site_acts:
-                    raise ModelError(
-                        f"thruster {name!r} is not a site actuator (a thruster is an actuator "
-                        "on a site whose z-axis is the thrust direction)"
-                    )
-                acts.append(a)
-            if len(set(acts)) != len(acts):
-                raise ConfigurationError(f"duplicate thrusters in {list(thrusters)}")
-        names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in acts)
-        gears = np.asarray(model.actuator_gear[acts], np.float64)
-        for n, g in zip(names, gears):
-            if np.linalg.norm(g[:3]) == 0:
-                raise ModelError(
-                    f"thruster {n!r} has a zero thrust axis (gear {g.tolist()}); "
-                    "use gear='0 0 1 0 0 0' to thrust along the site's z-axis"
-                )
-        sites = tuple(int(model.actuator_trnid[a, 0]) for a in acts)
-        ctx = VehicleContext(model, float(dt), body, int(model.jnt_dofadr[jnt]), names, tuple(acts), sites, gears, {})
+        th = kinematics.vehicle_thrusters(model, vehicle, thrusters)
+        ctx = VehicleContext(model, float(dt), th.body, th.dof, th.names, th.actuators, th.sites, th.gears, {})
         ctx.frame("world")
         ctx.frame(vehicle)
         super().__init__(ctx, options)
@@ -141,28 +95,18 @@ class AUVController(ControllerBase):
         return super().add_task(name, task, priority, weight)
 
     def build(self) -> BuiltAUVController:
-        self._check_open()
-        if not self.spec.tasks:
-            raise ConfigurationError("add at least one task before build()")
-        self._built = True
+        """The controller (:class:`BuiltAUVController`); the builder is closed."""
+        self._close()
         return BuiltAUVController(self, Variables(used_variables(self.spec, (JOINT_FORCE,)), self.ctx.nt))
 
 
-class BuiltAUVController:
+class BuiltAUVController(BuiltController):
+    """The built allocation: :meth:`init_params`, :meth:`make_data`, the pure
+    :meth:`solve` and :meth:`apply` (the command into ``data.ctrl``)."""
+
     def __init__(self, builder: AUVController, variables: Variables):
-        self.ctx, self.spec, self.options, self.variables = builder.ctx, builder.spec, builder.options, variables
-        self.model = builder.ctx.model
-        self.mjx_model = mjx.put_model(kinematics.controller_model(self.model))
-        self.frames = tuple(self.ctx.frames.values())
+        super().__init__(builder, variables)
         self.thrusters = self.ctx.thrusters
-        self._defaults = default_params(self.spec, self.ctx)
-
-    def init_params(self, dtype=None) -> dict:
-        return as_arrays(self._defaults, dtype)
-
-    def make_data(self, qpos=None, qvel=None) -> mjx.Data:
-        """An ``mjx.Data`` of this model with ``qpos``/``qvel`` set (defaults: ``qpos0``, 0)."""
-        return make_data(self.mjx_model, qpos, qvel)
 
     def kinematics(self, data: mjx.Data) -> kinematics.VehicleKinematics:
         c = self.ctx
@@ -173,9 +117,8 @@ class BuiltAUVController:
     @full_precision
     def solve(self, params: dict, data: mjx.Data) -> AUVCommand:
         """One allocation for one vehicle; pure (jit, vmap and grad it)."""
-        check_params(self._defaults, params)
         kin = self.kinematics(data)
-        params = jax.tree.map(lambda a: jnp.asarray(a, kin.B.dtype), params)
+        params = self._params(params, kin.B.dtype)
         sol = lower_and_solve(self.spec, self.variables, params, VehicleState(kin, self.ctx.dt), self.options)
         f = jnp.where(sol.status != Status.NO_SOLUTION, self.variables.get(sol.x, JOINT_FORCE), 0.0)
         return AUVCommand(f, sol.status, sol.num_levels_solved, sol.level_solved)

@@ -125,6 +125,55 @@ class ControllerBase:
         self.spec.constraints[name] = constraint
         return self
 
+    def _close(self):
+        """Checks before :meth:`build`; from here on the structure is static."""
+        self._check_open()
+        if not self.spec.tasks:
+            raise ConfigurationError("add at least one task before build()")
+        self._built = True
+
+
+class BuiltController:
+    """What a built controller shares: the static structure taken from its
+    builder, the controller's copy of the model on the device, default params
+    and ``mjx.Data``. Subclasses add ``kinematics`` and the pure ``solve``.
+
+    Attributes:
+        model: the user's ``mujoco.MjModel``.
+        mjx_model: ``mjx.Model`` of :func:`qpjax.kinematics.controller_model`
+            (the copy with what the controller does not need made MJX-compatible).
+        variables: the stacked QP variables (:class:`qpjax.variables.Variables`).
+        spec: tasks, constraints and their priorities.
+        options: :class:`qpjax.SolverOptions`.
+    """
+
+    def __init__(self, builder: ControllerBase, variables: Variables):
+        from mujoco import mjx
+
+        from qpjax import kinematics
+
+        self.ctx, self.spec, self.options, self.variables = builder.ctx, builder.spec, builder.options, variables
+        self.model = builder.ctx.model
+        self.mjx_model = mjx.put_model(kinematics.controller_model(self.model))
+        self.frames = tuple(self.ctx.frames.values())
+        self._defaults = default_params(self.spec, self.ctx)
+
+    def init_params(self, dtype=None) -> dict:
+        """Default params: ``{name: NamedTuple}`` of arrays (targets at ``qpos0``,
+        weights as added, limits from the model), in ``dtype`` (default: jax's
+        default float)."""
+        return as_arrays(self._defaults, dtype)
+
+    def make_data(self, qpos=None, qvel=None):
+        """An ``mjx.Data`` of this model with ``qpos``/``qvel`` set (defaults:
+        ``qpos0``, 0), in the dtype of ``qpos``."""
+        return make_data(self.mjx_model, qpos, qvel)
+
+    def _params(self, params: dict, dtype) -> dict:
+        """``params`` checked against :meth:`init_params`'s structure, cast to ``dtype``."""
+        check_params(self._defaults, params)
+        return jax.tree.map(lambda a: jnp.asarray(a, dtype), params)
+
 
 def used_variables(spec: ControllerSpec, order: tuple[str, ...]) -> tuple[str, ...]:
     used = {v for e in spec.tasks.values() for v in e.task.variables}

@@ -35,16 +35,7 @@ from mujoco import mjx
 from qpjax import kinematics
 from qpjax.constraints.joint import JointForceConstraint
 from qpjax.context import BuildContext, State
-from qpjax.controllers.base import (
-    ControllerBase,
-    LoweredHierarchy,
-    as_arrays,
-    check_params,
-    default_params,
-    lower,
-    make_data,
-    used_variables,
-)
+from qpjax.controllers.base import BuiltController, ControllerBase, LoweredHierarchy, lower, used_variables
 from qpjax.errors import ConfigurationError
 from qpjax.solver import linalg
 from qpjax.solver.hierarchy import solve_hierarchy
@@ -120,45 +111,28 @@ class KinematicTreeController(ControllerBase):
                 )
 
     def build(self) -> BuiltKinematicTreeController:
+        """The controller (:class:`BuiltKinematicTreeController`); the builder is closed."""
         self._check_open()
-        if not self.spec.tasks:
-            raise ConfigurationError("add at least one task before build()")
         names = used_variables(self.spec, ORDER)
         if JOINT_FORCE in names and not any(
             isinstance(c, JointForceConstraint) for c in self.spec.constraints.values()
         ):
             self.add_constraint("joint_force_limits", JointForceConstraint())
-        self._built = True
+        self._close()
         # the QP solves for dt·τ (an impulse): v and dt·τ ~ M v are of one magnitude
         scales = tuple(1.0 / self.ctx.dt if v == JOINT_FORCE else 1.0 for v in names)
         return BuiltKinematicTreeController(self, Variables(names, self.ctx.nc, scales))
 
 
-class BuiltKinematicTreeController:
-    """The built controller: :meth:`init_params` and the pure :meth:`solve`."""
+class BuiltKinematicTreeController(BuiltController):
+    """The built controller: :meth:`init_params`, :meth:`make_data` and the pure :meth:`solve`."""
 
     def __init__(self, builder: KinematicTreeController, variables: Variables):
-        self.ctx = builder.ctx
-        self.spec = builder.spec
-        self.options = builder.options
-        self.variables = variables
+        super().__init__(builder, variables)
         self.velocity_output, self.force_output = builder.velocity_output, builder.force_output
         self.include_bias = builder.include_bias
-        self.model = builder.ctx.model
-        self.mjx_model = mjx.put_model(kinematics.controller_model(self.model))
-        self.frames = tuple(self.ctx.frames.values())
         self.joints = self.ctx.joints
-        self._defaults = default_params(self.spec, self.ctx)
         self.need_dynamics = JOINT_FORCE in variables or self.force_output
-
-    def init_params(self, dtype=None) -> dict:
-        """Default params: ``{name: NamedTuple}`` of arrays (targets at ``qpos0``,
-        weights as added, limits from the model)."""
-        return as_arrays(self._defaults, dtype)
-
-    def make_data(self, qpos=None, qvel=None) -> mjx.Data:
-        """An ``mjx.Data`` of this model with ``qpos``/``qvel`` set (defaults: ``qpos0``, 0)."""
-        return make_data(self.mjx_model, qpos, qvel)
 
     def kinematics(self, data: mjx.Data) -> kinematics.Kinematics:
         return kinematics.compute(
@@ -166,10 +140,9 @@ class BuiltKinematicTreeController:
         )
 
     def _lower(self, params: dict, data: mjx.Data):
-        check_params(self._defaults, params)
         kin = self.kinematics(data)
         dtype = kin.q.dtype
-        params = jax.tree.map(lambda a: jnp.asarray(a, dtype), params)
+        params = self._params(params, dtype)
         state = State(kin, self.ctx.dt)
         var, dt = self.variables, self.ctx.dt
         equalities = ()

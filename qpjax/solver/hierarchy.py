@@ -34,7 +34,7 @@ import numpy as np
 from qpjax.errors import ConfigurationError, ShapeError
 from qpjax.solver import nullspace
 from qpjax.solver.linalg import full_precision
-from qpjax.solver.options import ResolvedOptions, SolverOptions
+from qpjax.solver.options import SolverOptions
 from qpjax.solver.qp import kkt_residual, row_violation, solve_qp
 from qpjax.solver.status import Status
 from qpjax.solver.terms import Equality, Inequality, LeastSquares, Linear
@@ -152,7 +152,7 @@ def _cat(vs, dtype):
     return jnp.concatenate(vs) if vs else jnp.zeros((0,), dtype)
 
 
-def _regularize(Q, opts: ResolvedOptions):
+def _regularize(Q, opts: SolverOptions):
     """Add ``ε`` to the diagonal entries of ``Q`` below ``ε`` (the seed's rule)."""
     diag = jnp.diagonal(Q)
     eps = opts.regularization
@@ -187,7 +187,7 @@ def _cost_matrices(lv: _Level, n, dtype):
     return H, g, valid
 
 
-def _solve_level_nullspace(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype):
+def _solve_level_nullspace(opts: SolverOptions, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype):
     """Level QP in the step ``x = x_b + P z``, ``P`` the projector onto ``null(F)``.
 
     ``Q = P H P + P E P + μ (I − P)``: the range part of ``z`` is decoupled (no
@@ -264,7 +264,7 @@ def _solve_level_nullspace(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq
     return x, residual, valid, sol.z, sol.s
 
 
-def _solve_level_band(opts: ResolvedOptions, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype):
+def _solve_level_band(opts: SolverOptions, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype):
     H, g, valid = _cost_matrices(lv, n, dtype)
     Q = _regularize(H, opts)
     ineq = list(glob_ineq) + list(lv.inequalities)
@@ -329,7 +329,7 @@ def _active_rows(G, score, n):
     return G[idx] * (top > 0).astype(G.dtype)[:, None]
 
 
-def _update_active(score, z, s, ok, opts: ResolvedOptions):
+def _update_active(score, z, s, ok, opts: SolverOptions):
     """Mark the global rows strongly active at a solved level: dual ``z_i`` above
     ``active_tolerance`` and above ``s_i`` (the slack). Strict complementarity
     makes such a row active at *every* optimum of the level, so freezing it as

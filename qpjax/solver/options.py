@@ -5,8 +5,8 @@ jitted function as an ordinary argument: changing it recompiles, changing any
 array does not.
 """
 
-from dataclasses import dataclass, fields
-from typing import Literal
+from dataclasses import dataclass, fields, replace
+from typing import ClassVar, Literal
 
 import jax
 import jax.numpy as jnp
@@ -110,45 +110,25 @@ class SolverOptions:
             if not v > 0:
                 raise ConfigurationError(f"{f.name} must be > 0, got {v!r}")
 
-    def resolved(self, dtype) -> "ResolvedOptions":
+    # dtype-dependent defaults of the fields left None: (float64, float32)
+    DEFAULTS: ClassVar[dict[str, tuple[float, float]]] = {
+        "proximal": (1e-10, 1e-6),
+        "status_tolerance": (1e-5, 2e-3),
+        "rank_tolerance": (1e-7, 1e-3),
+        "band": (1e-6, 1e-3),
+        "gradient_kappa": (1e-8, 1e-5),
+    }
+
+    def resolved(self, dtype) -> "SolverOptions":
+        """These options with every field left None set to its default for
+        ``dtype`` (:attr:`DEFAULTS`): what a solve of that dtype uses."""
         single = jnp.finfo(dtype).bits <= 32
-        pick = lambda v, f64, f32: v if v is not None else (f32 if single else f64)
-        return ResolvedOptions(
-            method=self.method,
-            iterations=self.iterations,
-            tolerance=self.tolerance,
-            regularization=self.regularization,
-            proximal=pick(self.proximal, 1e-10, 1e-6),
-            status_tolerance=pick(self.status_tolerance, 1e-5, 2e-3),
-            rank_tolerance=pick(self.rank_tolerance, 1e-7, 1e-3),
-            band=pick(self.band, 1e-6, 1e-3),
-            gradient_kappa=pick(self.gradient_kappa, 1e-8, 1e-5),
-            backend=self.backend,
-            gradient=self.gradient,
-            freeze_active=self.freeze_active,
-            active_tolerance=self.active_tolerance,
+        return replace(
+            self,
+            **{k: (f32 if single else f64) for k, (f64, f32) in self.DEFAULTS.items() if getattr(self, k) is None},
         )
-
-
-@dataclass(frozen=True)
-class ResolvedOptions:
-    """:class:`SolverOptions` with every dtype-dependent default filled in."""
 
     @property
     def kappa(self) -> float | None:
-        """The gradient relaxation handed to the QP solver (None: active set)."""
+        """The gradient relaxation handed to the QP solver (None: the exact active-set gradient)."""
         return self.gradient_kappa if self.gradient == "relaxed" else None
-
-    method: Method
-    iterations: int
-    tolerance: float | None
-    regularization: float
-    proximal: float
-    status_tolerance: float
-    rank_tolerance: float
-    band: float
-    gradient_kappa: float
-    backend: str
-    gradient: str
-    freeze_active: bool
-    active_tolerance: float

@@ -9,7 +9,6 @@ and ``BodyPoseTask`` of the vehicle body to these classes; they can also be
 used directly.
 """
 
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import jax
@@ -17,17 +16,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from qpjax import rotation
-from qpjax.context import FrameRegistry
+from qpjax.context import VehicleContext
 from qpjax.errors import ModelError
-from qpjax.kinematics import VehicleKinematics
 from qpjax.params import params_type
 from qpjax.tasks.base import Task, TaskTerm, selected
 from qpjax.variables import JOINT_FORCE
-
-
-class VehicleState(NamedTuple):
-    kin: VehicleKinematics
-    dt: float
 
 
 @params_type
@@ -65,25 +58,6 @@ class VehiclePoseParams(NamedTuple):
 class LeastThrustParams(NamedTuple):
     weight: jax.Array
     active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
-
-
-@dataclass
-class VehicleContext(FrameRegistry):
-    """Static facts about the vehicle (see :class:`qpjax.AUVController`)."""
-
-    model: object
-    dt: float
-    body: int
-    dof: int
-    thrusters: tuple[str, ...]
-    actuators: tuple[int, ...]
-    sites: tuple[int, ...]
-    gears: np.ndarray
-    frames: dict
-
-    @property
-    def nt(self) -> int:
-        return len(self.thrusters)
 
 
 def _rigid_body_gains(ctx, omega: float, zeta: float = 1.0):

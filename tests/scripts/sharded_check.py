@@ -10,9 +10,13 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-import envs  # noqa: E402, F401  (registers the qpjax/ Gymnasium ids)
 import qpjax  # noqa: E402
-from qpjax import constraints, models, tasks  # noqa: E402
+from qpjax import (  # noqa: E402
+    constraints,
+    envs,  # noqa: E402, F401  (registers the qpjax/ Gymnasium ids)
+    models,
+    tasks,
+)
 
 assert len(jax.devices()) == 4, jax.devices()
 mesh = qpjax.sharding.batch_mesh()
