@@ -81,7 +81,8 @@ def _split_level(level, index) -> _Level:
                 f"level {index}: expected LeastSquares, Linear, Inequality or Equality, got {type(t).__name__}"
             )
     pick = lambda cls: tuple(t for t in terms if isinstance(t, cls))
-    return _Level(pick(LeastSquares), pick(Linear), pick(Inequality), pick(Equality))
+    costs = tuple(t._replace(weight=1.0) if t.weight is None else t for t in pick(LeastSquares))
+    return _Level(costs, pick(Linear), pick(Inequality), pick(Equality))
 
 
 def _concrete(v):

@@ -17,12 +17,13 @@ class LeastSquares(NamedTuple):
     Attributes:
         A: ``(m, n)`` task Jacobian.
         b: ``(m,)`` task target.
-        weight: scalar or ``(m,)``, ``≥ 0``.
+        weight: scalar or ``(m,)``, ``≥ 0``; ``None`` (default) is 1 (and,
+            not being a pytree leaf, needs no batch axis under ``vmap``).
     """
 
     A: jax.Array
     b: jax.Array
-    weight: jax.Array | float = 1.0
+    weight: jax.Array | float | None = None
 
 
 class Linear(NamedTuple):

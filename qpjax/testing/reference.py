@@ -132,7 +132,7 @@ def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6, rank_r
         for t in terms:
             if isinstance(t, LeastSquares):
                 A, b = f64(t.A), f64(t.b)
-                w = np.broadcast_to(f64(t.weight), b.shape)
+                w = np.broadcast_to(f64(1.0 if t.weight is None else t.weight), b.shape)
                 H += 2 * (A.T * w) @ A
                 g -= 2 * A.T @ (w * b)
             elif isinstance(t, Linear):
