@@ -31,8 +31,9 @@ from mujoco import mjx
 
 from qpjax import kinematics
 from qpjax.context import VehicleContext, VehicleState
-from qpjax.controllers.base import BuiltController, ControllerBase, lower_and_solve, used_variables
+from qpjax.controllers.base import BuiltController, ControllerBase, LoweredHierarchy, lower, used_variables
 from qpjax.errors import ConfigurationError
+from qpjax.solver.hierarchy import solve_hierarchy
 from qpjax.solver.linalg import full_precision
 from qpjax.solver.options import SolverOptions
 from qpjax.solver.status import Status
@@ -114,12 +115,28 @@ class BuiltAUVController(BuiltController):
             self.mjx_model, data, self.frames, c.body, c.dof, c.sites, c.actuators, c.gears
         )
 
+    def _lower(self, params: dict, data: mjx.Data):
+        kin = self.kinematics(data)
+        params = self._params(params, kin.B.dtype)
+        return kin, lower(self.spec, self.variables, params, VehicleState(kin, self.ctx.dt))
+
+    @full_precision
+    def hierarchy(self, params: dict, data: mjx.Data) -> LoweredHierarchy:
+        """The hierarchy that :meth:`solve` hands to :func:`qpjax.solve_hierarchy`
+        at this state (variable: the thrust commands)."""
+        return self._lower(params, data)[1]
+
     @full_precision
     def solve(self, params: dict, data: mjx.Data) -> AUVCommand:
         """One allocation for one vehicle; pure (jit, vmap and grad it)."""
-        kin = self.kinematics(data)
-        params = self._params(params, kin.B.dtype)
-        sol = lower_and_solve(self.spec, self.variables, params, VehicleState(kin, self.ctx.dt), self.options)
+        kin, h = self._lower(params, data)
+        sol = solve_hierarchy(
+            h.levels,
+            h.inequalities,
+            h.equalities,
+            options=self.options,
+            fallback=jnp.zeros((self.variables.n,), kin.B.dtype),
+        )
         f = jnp.where(sol.status != Status.NO_SOLUTION, self.variables.get(sol.x, JOINT_FORCE), 0.0)
         return AUVCommand(f, sol.status, sol.num_levels_solved, sol.level_solved)
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from qpjax.constraints.base import Constraint
 from qpjax.errors import ConfigurationError, ShapeError
-from qpjax.solver.hierarchy import levels_by_priority, solve_hierarchy
+from qpjax.solver.hierarchy import levels_by_priority
 from qpjax.solver.options import SolverOptions
 from qpjax.solver.terms import Inequality, LeastSquares
 from qpjax.tasks.base import Task
@@ -254,14 +254,3 @@ def lower(spec: ControllerSpec, variables: Variables, params: dict, state, equal
         G = jnp.where(on, variables.assemble(rows.blocks, rows.h.shape[0], dtype), 0.0)
         inequalities.append(Inequality(G, jnp.where(on, rows.h, jnp.inf)))
     return LoweredHierarchy(levels_by_priority(prioritized), inequalities, tuple(equalities))
-
-
-def lower_and_solve(
-    spec: ControllerSpec, variables: Variables, params: dict, state, options: SolverOptions, equalities=()
-):
-    """Lower every task and constraint and solve the hierarchy (a HierarchySolution)."""
-    h = lower(spec, variables, params, state, equalities)
-    dtype = state.kin.pos.dtype
-    return solve_hierarchy(
-        h.levels, h.inequalities, h.equalities, options=options, fallback=jnp.zeros((variables.n,), dtype)
-    )
