@@ -119,16 +119,25 @@ def _shifted(Q, proximal):
     )
 
 
+# Bounds beyond this (rows of unit max-norm, cost normalized) do not pull the start:
+# a bound of 1e8 pulled x to ~1e7 along directions without curvature, and made
+# every dual start at ~1e8 (CVXOPT's shift is the largest residual).
+INIT_BOUND = 1e3
+
+
 def initialize(Q, q, G, h) -> IPMState:
-    """CVXOPT's start: ``x`` minimises ``½xᵀQx + qᵀx + ½|Gx − h|²``, then the
-    residual ``Gx − h`` shifted into the positive orthant for ``s`` and ``z``."""
+    """CVXOPT's start: ``x`` minimises ``½xᵀQx + qᵀx + ½|Gx − h_c|²`` with
+    ``h_c = clip(h, ±INIT_BOUND)``, then the residual ``Gx − h`` (``Gx − h_c``
+    for ``z``) shifted into the positive orthant for ``s`` and ``z``."""
+    h_c = jnp.clip(h, -INIT_BOUND, INIT_BOUND)
     L = cholesky(Q + jnp.sum(G[:, :, None] * G[:, None, :], axis=0))
-    x = cho_solve(L, -q + _mtv(G, h))
+    x = cho_solve(L, -q + _mtv(G, h_c))
     r = _mv(G, x) - h
     shift_s = jnp.max(r)  # = −min(−r)
     s = jnp.where(shift_s < 0, -r, -r + 1.0 + shift_s)
-    shift_z = -jnp.min(r)
-    z = jnp.where(shift_z >= 0, r + 1.0 + shift_z, r)
+    r_c = _mv(G, x) - h_c
+    shift_z = -jnp.min(r_c)
+    z = jnp.where(shift_z >= 0, r_c + 1.0 + shift_z, r_c)
     return IPMState(x, _keep_positive(s), _keep_positive(z))
 
 

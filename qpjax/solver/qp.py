@@ -223,6 +223,15 @@ def _solve_ipm_bwd(iterations, tolerance, kappa, rank_tolerance, proximal, res, 
 _solve_ipm.defvjp(_solve_ipm_fwd, _solve_ipm_bwd)
 
 
+# The part of the proximal ρ that the interior point keeps in its residuals (a
+# Tikhonov term ρ·ANCHOR·|x|², biasing a level by O(ρ·ANCHOR/λ)); the rest only
+# regularizes its Newton matrix and leaves no bias. Without any Tikhonov part,
+# directions without curvature drift under the barrier (to 1e7 on a rank-deficient
+# level with bounds of 1e8); with all of it (ρ = 1e-6 relative in float32), a level
+# scaled by 5e3 was solved with a residual 1e3× float32's rounding.
+ANCHOR = 0.01
+
+
 def solve_qp(
     Q,
     q,
@@ -246,14 +255,18 @@ def solve_qp(
         tolerance: the solver's KKT stopping tolerance, or None for a fixed count.
         kappa: complementarity relaxation used for gradients; None: the exact
             active-set gradient (``backend="ipm"``; qpax then relaxes to 1e-8).
-        proximal: ``ρ`` added to the diagonal of ``Q`` so that it factors.
+        proximal: ``ρ`` added to the diagonal of ``Q`` so that it factors; the
+            interior point keeps ``ANCHOR ρ`` of it as a cost and the rest in its
+            Newton matrix only (no bias).
         backend: ``"ipm"`` or ``"qpax"`` (module docstring).
         rank_tolerance: of the active rows, for the active-set gradient.
     """
     if G.shape[0] == 0:
         return _kkt_solve(Q, q, C, d, proximal)
     if backend == "ipm" and C.shape[0] == 0:
-        return _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance, proximal)
+        anchor = ANCHOR * proximal
+        Q_anchored = Q + anchor * jnp.eye(Q.shape[0], dtype=Q.dtype)
+        return _solve_ipm(Q_anchored, q, G, h, iterations, tolerance, kappa, rank_tolerance, proximal - anchor)
     Q = Q + proximal * jnp.eye(Q.shape[0], dtype=Q.dtype)
     return _solve_ineq(Q, q, G, h, C, d, iterations, tolerance, 1e-8 if kappa is None else kappa)
 
