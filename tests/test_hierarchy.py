@@ -337,3 +337,59 @@ def test_tolerance_mode_reports_convergence():
         levels, ineq, eq
     )
     assert not bool(np.all(few.converged)) and int(few.status) != qpjax.Status.SOLUTION_FOUND
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1500)  # six compiles of 2- to 4-level gradients; ~4 min alone on 2 cores
+def test_float32_gradients_of_random_hierarchies_at_active_bounds():
+    """jax.grad of r·x w.r.t. every level's target and the box bounds, on random
+    hierarchies (2–4 levels, rank-deficient, redundant rows, an equality) whose
+    box is tight enough that several bounds are active (often a vertex): the
+    float64 gradient matches central finite differences, and over all
+    structures float32 is within 5 % of float64 on ≥ 99 % of the problems
+    where the two solve to the same point (nearly all: where a degenerate
+    level has several optima they may pick different ones, whose gradients
+    differ), finite everywhere, and never 1e3× off."""
+    B = 64
+    within, same_all = [], []
+    for structure in range(len(STRUCTURES)):
+        probs = []
+        for seed in range(B):
+            levels, ineq, eq = random_hierarchy(structure, 1000 + seed)
+            probs.append((levels, [ineq[0]._replace(h=ineq[0].h * 0.3)], eq))
+        stacked = jax.tree.map(lambda *a: np.stack(a), *probs)
+        r = np.random.default_rng(structure).normal(size=6)
+
+        def loss(bs, h, levels, ineq, eq):
+            levels = [[t._replace(b=b) for t, b in zip(lv, bl)] for lv, bl in zip(levels, bs)]
+            sol = qpjax.solve_hierarchy(levels, [ineq[0]._replace(h=h)], eq)
+            return jnp.dot(sol.x, r), sol.x
+
+        grad = jax.jit(jax.vmap(jax.grad(lambda *a: loss(*a)[0], argnums=(0, 1))))
+        value = jax.jit(jax.vmap(loss))
+        g, x = {}, {}
+        for dtype in (np.float64, np.float32):
+            levels, ineq, eq = jax.tree.map(lambda a: jnp.asarray(a, dtype), stacked)
+            args = ([[t.b for t in lv] for lv in levels], ineq[0].h, levels, ineq, eq)
+            flat = jax.tree.leaves(grad(*args))
+            g[dtype] = np.concatenate([np.asarray(a, np.float64).reshape(B, -1) for a in flat], axis=1)
+            x[dtype] = np.asarray(value(*args)[1], np.float64)
+            if dtype == np.float64:
+                leaves, tree = jax.tree.flatten(args[:2])
+                rng = np.random.default_rng(structure + 10)
+                dirs = [rng.normal(size=np.shape(a)) for a in leaves]
+                shifted = lambda e: jax.tree.unflatten(tree, [a + e * d for a, d in zip(leaves, dirs)])
+                at = lambda e: np.asarray(value(*shifted(e), *args[2:])[0])
+                fd = (at(1e-6) - at(-1e-6)) / 2e-6
+                an = np.sum(g[dtype] * np.concatenate([d.reshape(B, -1) for d in dirs], axis=1), axis=1)
+                fd_ok = np.abs(an - fd) <= 0.05 * np.abs(fd) + 1e-4
+                assert fd_ok.mean() >= 0.95, (structure, an[~fd_ok], fd[~fd_ok])  # kinks of active-set changes
+        g32, g64 = g[np.float32], g[np.float64]
+        assert np.all(np.isfinite(g32))
+        same = np.max(np.abs(x[np.float32] - x[np.float64]), axis=1) <= 1e-3
+        rel = np.linalg.norm(g32 - g64, axis=1) / (np.linalg.norm(g64, axis=1) + 1e-3)
+        within.append(rel[same] <= 0.05)
+        same_all.append(same)
+        assert np.all(np.abs(g32[same]) <= 1e3 * (np.abs(g64[same]) + 1e-3)), structure
+    assert np.concatenate(same_all).mean() >= 0.95
+    assert np.concatenate(within).mean() >= 0.99, [w.mean() for w in within]

@@ -1,22 +1,14 @@
 """The learning pipelines: a tiny brax PPO run through the QP action layer, and
 the differentiable-tuning gradient against central finite differences."""
 
-import sys
-from pathlib import Path
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from qpjax import envs
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "examples"))
-
-import tune_gains  # noqa: E402
-
-from qpjax.envs import training  # noqa: E402
+from qpjax.envs import training
+from qpjax.envs import tuning as tune_gains
 
 pytestmark = pytest.mark.slow  # compile-heavy: the full suite only (`pytest -m "not slow"` skips it)
 

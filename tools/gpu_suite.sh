@@ -4,12 +4,12 @@
 # the scripts save after every measurement, so a run stopped at its limit keeps
 # what it measured):
 #
-#   benchmarks/gpu_suite.sh profile    # kernel profile of the 1- and 2-level Panda controllers at 16384
-#   benchmarks/gpu_suite.sh bench      # hierarchy, peers (qpjax, MJX step, qpax), controller and AUV throughput
-#   benchmarks/gpu_suite.sh minkwarp   # mink-warp beside qpjax (needs warp-lang, mujoco-warp, mink-warp importable)
-#   benchmarks/gpu_suite.sh ppo        # PPO, layer vs raw actions, arm and AUV (full config, time-limited)
+#   tools/gpu_suite.sh profile    # kernel profile of the 1- and 2-level Panda controllers at 16384
+#   tools/gpu_suite.sh bench      # hierarchy, peers (qpjax, MJX step, qpax), controller and AUV throughput
+#   tools/gpu_suite.sh minkwarp   # mink-warp beside qpjax (needs warp-lang, mujoco-warp, mink-warp importable)
+#   tools/gpu_suite.sh ppo        # PPO, layer vs raw actions, arm and AUV (full config, time-limited)
 #
-# The GPU machine has no network: benchmarks/pack_gpu_site.sh packs what the
+# The GPU machine has no network: tools/pack_gpu_site.sh packs what the
 # runs need into .gsite/ (carry it; the script's header has the unpack line).
 #
 # Results land in benchmarks/results/ (PPO: ppo_<name>_full_gpu.json / .png);

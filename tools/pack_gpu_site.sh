@@ -4,8 +4,8 @@
 # carry (about 50 MB: mujoco, mujoco-mjx, qpax, gymnasium, optax, brax with flax
 # and orbax, daqp, quadprog, mink, matplotlib, tqdm; for CPython 3.12, x86-64).
 #
-#   benchmarks/pack_gpu_site.sh            # here, with network: writes .gsite/gsite.tar.xz
-#   # there (carry [".gsite"]), before benchmarks/gpu_suite.sh:
+#   tools/pack_gpu_site.sh            # here, with network: writes .gsite/gsite.tar.xz
+#   # there (carry [".gsite"]), before tools/gpu_suite.sh:
 #   mkdir -p /tmp/s && xz -d -T8 < .gsite/gsite.tar.xz | tar xf - -C /tmp/s && export PYTHONPATH=/tmp/s/gsite:$PWD
 #
 # .gsite/ is local only: add "/.gsite/" to .git/info/exclude.
