@@ -38,7 +38,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from qpjax.solver.linalg import cho_solve, cholesky
+from qpjax.solver.linalg import add_diagonal, cho_solve, cholesky
 
 
 class IPMState(NamedTuple):
@@ -111,14 +111,6 @@ def _floor(v):
     return jnp.maximum(v, FLOOR_F32 if jnp.finfo(v.dtype).bits <= 32 else jnp.sqrt(eps))
 
 
-def _shifted(Q, proximal):
-    return (
-        Q
-        if proximal is None or (isinstance(proximal, float) and proximal == 0.0)
-        else Q + proximal * jnp.eye(Q.shape[0], dtype=Q.dtype)
-    )
-
-
 # Bounds beyond this (rows of unit max-norm, cost normalized) do not pull the start:
 # a bound of 1e8 pulled x to ~1e7 along directions without curvature, and made
 # every dual start at ~1e8 (CVXOPT's shift is the largest residual).
@@ -141,13 +133,13 @@ def initialize(Q, q, G, h) -> IPMState:
     return IPMState(x, _keep_positive(s), _keep_positive(z))
 
 
-def _step(Q, q, G, h, state: IPMState, proximal=0.0) -> IPMState:
+def _step(Q, q, G, h, state: IPMState, Q_newton) -> IPMState:
     x, s, z = state
     s, z = _floor(s), _floor(z)
     p = s.shape[0]
     r_x = _mv(Q, x) + q + _mtv(G, z)
     r_z = _mv(G, x) + s - h
-    w, L = kkt_factor(_shifted(Q, proximal), G, s, z)
+    w, L = kkt_factor(Q_newton, G, s, z)
     # predictor (affine scaling)
     dx_a, ds_a, dz_a = reduced_solve(G, s, z, w, L, r_x, s * z, r_z)
     alpha_a = jnp.minimum(_max_step(s, ds_a), _max_step(z, dz_a))
@@ -181,13 +173,16 @@ def solve(Q, q, G, h, iterations: int, tolerance: float | None = None, proximal:
             (the iterate of least residual is returned), else the most.
         tolerance: stop once :func:`residual` is below it. Under ``vmap`` the loop
             then runs until the slowest problem stops (finished ones stay put).
+        proximal: ``ρ`` added to ``Q`` in the Newton matrix only (the residuals,
+            the stopping test and the best iterate use ``Q``).
     """
-    state = initialize(_shifted(Q, proximal), q, G, h)
+    Q_newton = add_diagonal(Q, proximal)  # residuals use Q: the fixed point is unbiased
+    state = initialize(Q_newton, q, G, h)
     if tolerance is None:
 
         def body(_, carry):
             st, best, best_r = carry
-            st = _step(Q, q, G, h, st, proximal)
+            st = _step(Q, q, G, h, st, Q_newton)
             r = residual(Q, q, G, h, st)
             better = r <= best_r  # NaN compares False: a NaN iterate never replaces a finite one
             best = jax.tree.map(lambda a, b: jnp.where(better, a, b), st, best)
@@ -201,7 +196,7 @@ def solve(Q, q, G, h, iterations: int, tolerance: float | None = None, proximal:
         k, st = carry
         return (k < iterations) & (residual(Q, q, G, h, st) > tolerance)
 
-    return jax.lax.while_loop(cond, lambda c: (c[0] + 1, _step(Q, q, G, h, c[1], proximal)), (0, state))[1]
+    return jax.lax.while_loop(cond, lambda c: (c[0] + 1, _step(Q, q, G, h, c[1], Q_newton)), (0, state))[1]
 
 
 def centre(Q, q, G, h, state: IPMState, kappa: float, iterations: int) -> IPMState:

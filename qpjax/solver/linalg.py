@@ -86,6 +86,13 @@ def cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
     return jnp.stack(x)
 
 
+def add_diagonal(Q: jax.Array, c) -> jax.Array:
+    """``Q + c I`` (``Q`` itself when ``c`` is a Python 0)."""
+    if isinstance(c, (int, float)) and c == 0:
+        return Q
+    return Q + c * jnp.eye(Q.shape[0], dtype=Q.dtype)
+
+
 def full_precision(fn):
     """Trace ``fn`` with every matrix product at full float32/float64 precision: on
     GPUs jax's default lets float32 products run in reduced-precision tensor-core

@@ -69,12 +69,12 @@ def _kkt_solve(Q, q, C, d, proximal):  # no inequalities: (Q, q, C, d) of (Q, q,
     n, m = Q.shape[0], C.shape[0]
     empty = jnp.zeros(0, q.dtype)
     if m == 0:
-        L = linalg.cholesky(Q + proximal * jnp.eye(n, dtype=Q.dtype))
+        L = linalg.cholesky(linalg.add_diagonal(Q, proximal))
         x = linalg.cho_solve(L, -q)
         for _ in range(2):
             x = x - linalg.cho_solve(L, Q @ x + q)
         return QPSolution(x, empty, empty, empty)
-    Q = Q + proximal * jnp.eye(n, dtype=Q.dtype)
+    Q = linalg.add_diagonal(Q, proximal)
     K = jnp.block([[Q, C.T], [C, jnp.zeros((m, m), Q.dtype)]])
     sol = jnp.linalg.solve(K, jnp.concatenate([-q, d]))
     return QPSolution(sol[:n], empty, empty, sol[n:])
@@ -189,7 +189,7 @@ def _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance, proxima
 def _solve_ipm_fwd(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance, proximal):
     Q = 0.5 * (Q + Q.T)
     st = ipm.solve(Q, q, G, h, iterations, tolerance, proximal)
-    Q = Q + proximal * jnp.eye(Q.shape[0], dtype=Q.dtype)
+    Q = linalg.add_diagonal(Q, proximal)
     sol = QPSolution(st.x, st.s, st.z, jnp.zeros((0,), Q.dtype))
     if kappa is None:
         return sol, (G, st.x, st.s, st.z, Q)
@@ -265,9 +265,9 @@ def solve_qp(
         return _kkt_solve(Q, q, C, d, proximal)
     if backend == "ipm" and C.shape[0] == 0:
         anchor = ANCHOR * proximal
-        Q_anchored = Q + anchor * jnp.eye(Q.shape[0], dtype=Q.dtype)
+        Q_anchored = linalg.add_diagonal(Q, anchor)
         return _solve_ipm(Q_anchored, q, G, h, iterations, tolerance, kappa, rank_tolerance, proximal - anchor)
-    Q = Q + proximal * jnp.eye(Q.shape[0], dtype=Q.dtype)
+    Q = linalg.add_diagonal(Q, proximal)
     return _solve_ineq(Q, q, G, h, C, d, iterations, tolerance, 1e-8 if kappa is None else kappa)
 
 
