@@ -1,5 +1,15 @@
-import jax
+import os
 
-import qpjax  # noqa: F401  (sets XLA flags before jax starts)
+# The tests compile far more than they run. LLVM's optimisation of XLA's CPU
+# code is ~40 % of a hierarchy's compile time and does not change its
+# arithmetic (XLA's CPU backend sets no fast-math flags: no reassociation, no
+# FMA contraction), so the tests compile without it; benchmarks and users do not.
+os.environ["XLA_FLAGS"] = " ".join(
+    [os.environ.get("XLA_FLAGS", ""), "--xla_backend_optimization_level=0", "--xla_llvm_disable_expensive_passes=true"]
+).strip()
+
+import jax  # noqa: E402
+
+import qpjax  # noqa: E402, F401  (sets XLA flags before jax starts)
 
 jax.config.update("jax_enable_x64", True)

@@ -151,7 +151,7 @@ def test_nan_target_never_gives_nan(dtype, where):
     expected = {"level0": 0, "level1": 1, "constraint": 0}[where]
     assert int(sol.num_levels_solved) == expected
     # gradients stay finite too
-    g = jax.grad(lambda lv: jnp.sum(qpjax.solve_hierarchy(lv, ineq, options=OPTIONS["nullspace"]).x))(levels)
+    g = jax.jit(jax.grad(lambda lv: jnp.sum(qpjax.solve_hierarchy(lv, ineq, options=OPTIONS["nullspace"]).x)))(levels)
     assert all(np.all(np.isfinite(np.asarray(a))) for a in jax.tree.leaves(g))
 
 
@@ -202,7 +202,7 @@ def test_linear_term_above_lowest_level_is_rejected():
     # on the lowest level it is allowed and matches the reference
     levels = [[qpjax.LeastSquares(np.ones((1, n)), np.ones(1))], [qpjax.Linear(np.array([1.0, -1.0]))]]
     ineq = [_box(n, -1.0, 2.0)]
-    sol = qpjax.solve_hierarchy(levels, ineq, options=OPTIONS["nullspace"])
+    sol = jax.jit(lambda lv, iq: qpjax.solve_hierarchy(lv, iq, options=OPTIONS["nullspace"]))(levels, ineq)
     ref, _ = reference_hierarchy(levels, ineq)
     np.testing.assert_allclose(sol.x, ref[-1], atol=1e-5)
 
@@ -260,7 +260,7 @@ def test_vmap_equals_loop_and_no_recompile():
 
 def _fd_check(fun, args, eps=1e-4, rtol=0.05):
     """Central finite differences of a scalar fun against jax.grad, for every leaf."""
-    grads = jax.grad(fun)(args)
+    grads = jax.jit(jax.grad(fun))(args)
     leaves, tree = jax.tree.flatten(args)
     gleaves = jax.tree.leaves(grads)
     rng = np.random.default_rng(0)
@@ -315,9 +315,9 @@ def test_gradients_match_finite_differences(method):
         )
         return jnp.dot(sol.x, r)
 
-    sol_status = jax.jit(lambda a: fun(a))(args)
-    assert np.isfinite(sol_status)
-    _fd_check(jax.jit(fun), args, rtol=0.05 if method == "nullspace" else 0.1)
+    fun = jax.jit(fun)
+    assert np.isfinite(fun(args))
+    _fd_check(fun, args, rtol=0.05 if method == "nullspace" else 0.1)
 
 
 def test_tolerance_mode_reports_convergence():

@@ -126,7 +126,9 @@ def test_backends_agree_on_a_hierarchy():
     ]
     ineq = [qpjax.Inequality(jnp.concatenate([jnp.eye(n), -jnp.eye(n)]), jnp.full(2 * n, 0.4))]
     sols = {
-        b: qpjax.solve_hierarchy(levels, ineq, options=qpjax.SolverOptions(iterations=25, backend=b))
+        b: jax.jit(
+            lambda lv, iq, b=b: qpjax.solve_hierarchy(lv, iq, options=qpjax.SolverOptions(iterations=25, backend=b))
+        )(levels, ineq)
         for b in ("ipm", "qpax")
     }
     assert all(int(s.status) == qpjax.Status.SOLUTION_FOUND for s in sols.values())
@@ -143,10 +145,29 @@ def test_gram_schmidt_projector_matches_numpy_pinv(r, n, rank):
     """Full-rank, redundant (more rows than columns) and rank-deficient stacks."""
     rng = np.random.default_rng(r * n + rank)
     F = rng.normal(size=(r, rank)) @ rng.normal(size=(rank, n))
-    pinv, P = nullspace.decompose(jnp.asarray(F), 1e-7, "gram_schmidt")
+    decompose = jax.jit(nullspace.decompose, static_argnums=(1, 2))
+    pinv, P = decompose(jnp.asarray(F), 1e-7, "gram_schmidt")
     ref = np.linalg.pinv(F, rcond=1e-10)
     np.testing.assert_allclose(pinv, ref, atol=1e-10 * (1 + np.abs(ref).max()))
     np.testing.assert_allclose(P, np.eye(n) - ref @ F, atol=1e-10)
     # float32 with the float32 rank tolerance: same projector to ~1e-6
-    pinv32, P32 = nullspace.decompose(jnp.asarray(F, jnp.float32), 1e-3, "gram_schmidt")
+    pinv32, P32 = decompose(jnp.asarray(F, jnp.float32), 1e-3, "gram_schmidt")
     np.testing.assert_allclose(P32, np.eye(n) - ref @ F, atol=5e-6)
+
+
+@pytest.mark.parametrize("n", [3, 7, 14])  # 14: above linalg.SCALAR_UNROLL_MAX_N (column loops)
+def test_small_linear_algebra_matches_numpy(n):
+    """Cholesky factor, Cholesky solve and back substitution against numpy/scipy."""
+    import scipy.linalg
+
+    rng = np.random.default_rng(n)
+    A = rng.normal(size=(n, n))
+    H = A @ A.T + 0.1 * np.eye(n)
+    b = rng.normal(size=n)
+    R = np.triu(rng.normal(size=(n, n))) + 3 * np.eye(n)
+    L, x, y = jax.jit(
+        lambda H, b, R: (linalg.cholesky(H), linalg.cho_solve(linalg.cholesky(H), b), linalg.back_substitute(R, b))
+    )(H, b, R)
+    np.testing.assert_allclose(L, np.linalg.cholesky(H), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(x, np.linalg.solve(H, b), rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(y, scipy.linalg.solve_triangular(R, b), rtol=1e-10, atol=1e-12)

@@ -38,7 +38,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from qpjax.solver.linalg import add_diagonal, cho_solve, cholesky
+from qpjax.solver.linalg import cho_solve, cholesky
 
 
 class IPMState(NamedTuple):
@@ -133,13 +133,13 @@ def initialize(Q, q, G, h) -> IPMState:
     return IPMState(x, _keep_positive(s), _keep_positive(z))
 
 
-def _step(Q, q, G, h, state: IPMState, Q_newton) -> IPMState:
+def _step(Q, q, G, h, state: IPMState) -> IPMState:
     x, s, z = state
     s, z = _floor(s), _floor(z)
     p = s.shape[0]
     r_x = _mv(Q, x) + q + _mtv(G, z)
     r_z = _mv(G, x) + s - h
-    w, L = kkt_factor(Q_newton, G, s, z)
+    w, L = kkt_factor(Q, G, s, z)
     # predictor (affine scaling)
     dx_a, ds_a, dz_a = reduced_solve(G, s, z, w, L, r_x, s * z, r_z)
     alpha_a = jnp.minimum(_max_step(s, ds_a), _max_step(z, dz_a))
@@ -164,7 +164,7 @@ def residual(Q, q, G, h, state: IPMState) -> jax.Array:
     return jnp.maximum(jnp.maximum(jnp.max(jnp.abs(r_x)), jnp.max(jnp.abs(r_z))), jnp.sum(s * z) / s.shape[0])
 
 
-def solve(Q, q, G, h, iterations: int, tolerance: float | None = None, proximal: float = 0.0) -> IPMState:
+def solve(Q, q, G, h, iterations: int, tolerance: float | None = None) -> IPMState:
     """Predictor-corrector steps from :func:`initialize`.
 
     Args:
@@ -173,16 +173,13 @@ def solve(Q, q, G, h, iterations: int, tolerance: float | None = None, proximal:
             (the iterate of least residual is returned), else the most.
         tolerance: stop once :func:`residual` is below it. Under ``vmap`` the loop
             then runs until the slowest problem stops (finished ones stay put).
-        proximal: ``ρ`` added to ``Q`` in the Newton matrix only (the residuals,
-            the stopping test and the best iterate use ``Q``).
     """
-    Q_newton = add_diagonal(Q, proximal)  # residuals use Q: the fixed point is unbiased
-    state = initialize(Q_newton, q, G, h)
+    state = initialize(Q, q, G, h)
     if tolerance is None:
 
         def body(_, carry):
             st, best, best_r = carry
-            st = _step(Q, q, G, h, st, Q_newton)
+            st = _step(Q, q, G, h, st)
             r = residual(Q, q, G, h, st)
             better = r <= best_r  # NaN compares False: a NaN iterate never replaces a finite one
             best = jax.tree.map(lambda a, b: jnp.where(better, a, b), st, best)
@@ -196,7 +193,7 @@ def solve(Q, q, G, h, iterations: int, tolerance: float | None = None, proximal:
         k, st = carry
         return (k < iterations) & (residual(Q, q, G, h, st) > tolerance)
 
-    return jax.lax.while_loop(cond, lambda c: (c[0] + 1, _step(Q, q, G, h, c[1], Q_newton)), (0, state))[1]
+    return jax.lax.while_loop(cond, lambda c: (c[0] + 1, _step(Q, q, G, h, c[1])), (0, state))[1]
 
 
 def centre(Q, q, G, h, state: IPMState, kappa: float, iterations: int) -> IPMState:

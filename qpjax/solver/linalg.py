@@ -86,6 +86,22 @@ def cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
     return jnp.stack(x)
 
 
+def back_substitute(R: jax.Array, y: jax.Array) -> jax.Array:
+    """``x = R⁻¹ y`` for upper-triangular ``R (n, n)`` with a nonzero diagonal and
+    ``y (n,)``, unrolled into scalar arithmetic (``n ≤ SCALAR_UNROLL_MAX_N``; row
+    by row with vector operations above)."""
+    n = R.shape[-1]
+    if n > SCALAR_UNROLL_MAX_N:
+        x = jnp.zeros_like(y)
+        for i in reversed(range(n)):
+            x = x.at[i].set((y[i] - jnp.sum(R[i] * x)) / R[i, i])
+        return x
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - _dot([R[i, j] for j in range(i + 1, n)], x[i + 1 :])) / R[i, i]
+    return jnp.stack(x)
+
+
 def add_diagonal(Q: jax.Array, c) -> jax.Array:
     """``Q + c I`` (``Q`` itself when ``c`` is a Python 0)."""
     if isinstance(c, (int, float)) and c == 0:

@@ -10,12 +10,19 @@ under perturbation when the null space has dimension ≥ 2), so their shape is
 static and they are smooth wherever the rank is locally constant. Two ways to
 compute them, with the same results wherever the rank is clear:
 
-* ``"gram_schmidt"`` (default): the rows of ``F`` orthonormalised one by one
-  (modified Gram–Schmidt, twice, unrolled over the static sizes), a row whose
-  remainder is below ``rtol`` times the largest row norm counted as dependent;
-  ``F = T Q`` with ``Q`` the orthonormal rows, ``P = I − QᵀQ``,
-  ``F⁺ = Qᵀ (TᵀT)⁻¹ Tᵀ``. Elementwise arithmetic only, like :mod:`qpjax.solver.ipm`:
-  a batched SVD (LAPACK / cuSOLVER per problem) was most of a 2-level solve.
+* ``"gram_schmidt"`` (default): the rows of ``F`` orthonormalised in order
+  (classical Gram–Schmidt, twice, unrolled over the static sizes), a row whose
+  remainder is below ``rtol`` times the largest row norm counted as dependent:
+  ``Q`` the orthonormal rows, ``P = I − QᵀQ``. The columns of ``F`` likewise,
+  ``F = Uᵀ R`` (``U (n, r)`` orthonormal rows, ``R`` upper triangular, a
+  dependent column's diagonal set to 1): ``R⁻¹ U b`` is a least-squares
+  solution of ``F x = b``, and ``F⁺ = (I − P) R⁻¹ U`` the one of least norm.
+  Neither step forms ``FᵀF`` or ``TᵀT`` (no squared condition number), and
+  both are elementwise arithmetic over O(r + n) expressions, like
+  :mod:`qpjax.solver.ipm`: a batched SVD (LAPACK / cuSOLVER per problem) was
+  most of a 2-level solve, and the earlier modified Gram–Schmidt with an
+  ``r × r`` normal-equation solve took 17 s to compile at ``27 × 7``
+  (2.3 s now; ``benchmarks/compile_times.py``).
 * ``"svd"``: one singular value decomposition ``F = U S Vᵀ`` with
   ``σ_i ≤ rtol σ_max`` counted as zero (the reference in the tests).
 
@@ -33,7 +40,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
-from qpjax.solver.linalg import cho_solve, cholesky
+from qpjax.solver.linalg import back_substitute
 
 
 def _primal_svd(F, rtol):
@@ -49,30 +56,42 @@ def _primal_svd(F, rtol):
     return pinv, P
 
 
-def _primal_gram_schmidt(F, rtol):
-    r, n = F.shape
+def _orthonormal_rows(F, rtol):
+    """``(Q (r, n), T (r, r))`` with ``F = T Q`` on the kept rows: the rows of ``F``
+    orthonormalised in order by classical Gram–Schmidt applied twice (CGS2, as
+    orthogonal as the modified method applied twice, but each row is two
+    matrix–vector products with the rows before it: O(r) expressions, not
+    O(r²)). A row whose remainder is below ``rtol`` times the largest row norm
+    is dependent: its row of ``Q`` and its diagonal entry of ``T`` are 0."""
+    r, _ = F.shape
     dtype = F.dtype
-    tiny = jnp.finfo(dtype).tiny
-    norms = jnp.sqrt(jnp.sum(F * F, axis=1))
-    threshold = jnp.maximum(rtol * jnp.max(norms), 1e3 * tiny)
-    Q = []  # orthonormal rows (n,), zero where a row of F was dependent
-    kept = []
+    threshold = jnp.maximum(rtol * jnp.max(jnp.sqrt(jnp.sum(F * F, axis=1))), 1e3 * jnp.finfo(dtype).tiny)
+    Q = jnp.zeros_like(F)
+    T = jnp.zeros((r, r), dtype)
     for i in range(r):
-        v = F[i]
-        for _ in range(2):  # "twice is enough" (Kahan-Parlett) for orthogonality in float32
-            for q in Q:
-                v = v - jnp.sum(q * v) * q
+        v, c = F[i], jnp.zeros((i,), dtype)
+        for _ in range(2 if i else 0):  # "twice is enough" (Kahan–Parlett) for orthogonality in float32
+            ci = jnp.sum(Q[:i] * v[None, :], axis=1)
+            v = v - jnp.sum(Q[:i] * ci[:, None], axis=0)
+            c = c + ci
         norm = jnp.sqrt(jnp.sum(v * v))
         keep = norm > threshold
-        Q.append(jnp.where(keep, v / jnp.where(keep, norm, 1.0), 0.0))
-        kept.append(keep)
-    Q = jnp.stack(Q)  # (r, n)
-    T = F @ Q.T  # (r, r): F = T Q on the kept rows of Q (T's other columns are 0)
-    P = jnp.eye(n, dtype=dtype) - Q.T @ Q
-    dropped = 1.0 - jnp.stack(kept).astype(dtype)
-    L = cholesky(T.T @ T + jnp.diag(dropped))
-    Tpinv = jax.vmap(lambda col: cho_solve(L, col), in_axes=1, out_axes=1)(T.T)  # (TᵀT)⁻¹Tᵀ, (r, r)
-    return Q.T @ Tpinv, P
+        Q = Q.at[i].set(jnp.where(keep, v / jnp.where(keep, norm, 1.0), 0.0))
+        T = T.at[i, :i].set(c).at[i, i].set(jnp.where(keep, norm, 0.0))
+    return Q, T
+
+
+def _primal_gram_schmidt(F, rtol):
+    n = F.shape[1]
+    Q, _ = _orthonormal_rows(F, rtol)
+    P = jnp.eye(n, dtype=F.dtype) - Q.T @ Q
+    U, Rt = _orthonormal_rows(F.T, rtol)  # Fᵀ = Rᵀ U: U's rows are F's orthonormal columns
+    R = Rt.T
+    R = R + jnp.diag((jnp.diagonal(R) == 0).astype(F.dtype))  # a dependent column's x_j is 0
+    X = jax.vmap(lambda u: back_substitute(R, u), in_axes=1, out_axes=1)(
+        U
+    )  # R̃⁻¹ U: a basic least-squares solution per column
+    return X - P @ X, P
 
 
 METHODS = {"gram_schmidt": _primal_gram_schmidt, "svd": _primal_svd}

@@ -43,11 +43,8 @@ class SolverOptions:
             that it is positive definite also where least-squares rows are
             rank-deficient and no bound covers the rest (the solver factors it
             by Cholesky). It biases a level's optimum by ``O(ρ/λ)``, ``λ`` the
-            smallest curvature of its costs, with ``backend="qpax"``; qpjax's
-            interior point keeps 1 % of it as a cost (``qpjax.solver.qp.ANCHOR``,
-            so that directions without curvature stay put) and uses the rest in
-            its Newton matrix only, so its bias is ``O(0.01 ρ/λ)``. ``None``:
-            1e-10 in float64, 1e-6 in float32. This is the one deviation from the seed's rule of
+            smallest curvature of its costs. ``None``: 1e-10 in float64, 1e-6 in
+            float32. This is the one deviation from the seed's rule of
             regularizing small diagonal entries only.
         status_tolerance: relative residual (stationarity, feasibility,
             complementarity) under which a level counts as solved. ``None``:

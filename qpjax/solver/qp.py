@@ -179,17 +179,16 @@ def _active_set_adjoint(Q, G, s, z, g, rank_tolerance):
     return dx, dlam_t, jnp.where(active, z, 0.0)
 
 
-@partial(jax.custom_vjp, nondiff_argnums=(4, 5, 6, 7, 8))
-def _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance, proximal):
+@partial(jax.custom_vjp, nondiff_argnums=(4, 5, 6, 7))
+def _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance):
     Q = 0.5 * (Q + Q.T)  # as qpax does: the cost sees the symmetric part of Q only
-    st = ipm.solve(Q, q, G, h, iterations, tolerance, proximal)
+    st = ipm.solve(Q, q, G, h, iterations, tolerance)
     return QPSolution(st.x, st.s, st.z, jnp.zeros((0,), Q.dtype))
 
 
-def _solve_ipm_fwd(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance, proximal):
+def _solve_ipm_fwd(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance):
     Q = 0.5 * (Q + Q.T)
-    st = ipm.solve(Q, q, G, h, iterations, tolerance, proximal)
-    Q = linalg.add_diagonal(Q, proximal)
+    st = ipm.solve(Q, q, G, h, iterations, tolerance)
     sol = QPSolution(st.x, st.s, st.z, jnp.zeros((0,), Q.dtype))
     if kappa is None:
         return sol, (G, st.x, st.s, st.z, Q)
@@ -202,7 +201,7 @@ def _solve_ipm_fwd(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance, pro
     return sol, (G, xr, sr, zr, Q)
 
 
-def _solve_ipm_bwd(iterations, tolerance, kappa, rank_tolerance, proximal, res, cotangent):
+def _solve_ipm_bwd(iterations, tolerance, kappa, rank_tolerance, res, cotangent):
     """As :func:`_solve_ineq_bwd` without equalities. ``kappa=None``: the exact
     active-set adjoint (:func:`_active_set_adjoint`); else ``H dx = −ḡ`` with
     ``H = Q + Gᵀ diag(z/s) G`` at the point relaxed to ``s∘z = κ`` and
@@ -221,15 +220,6 @@ def _solve_ipm_bwd(iterations, tolerance, kappa, rank_tolerance, proximal, res, 
 
 
 _solve_ipm.defvjp(_solve_ipm_fwd, _solve_ipm_bwd)
-
-
-# The part of the proximal ρ that the interior point keeps in its residuals (a
-# Tikhonov term ρ·ANCHOR·|x|², biasing a level by O(ρ·ANCHOR/λ)); the rest only
-# regularizes its Newton matrix and leaves no bias. Without any Tikhonov part,
-# directions without curvature drift under the barrier (to 1e7 on a rank-deficient
-# level with bounds of 1e8); with all of it (ρ = 1e-6 relative in float32), a level
-# scaled by 5e3 was solved with a residual 1e3× float32's rounding.
-ANCHOR = 0.01
 
 
 def solve_qp(
@@ -255,19 +245,15 @@ def solve_qp(
         tolerance: the solver's KKT stopping tolerance, or None for a fixed count.
         kappa: complementarity relaxation used for gradients; None: the exact
             active-set gradient (``backend="ipm"``; qpax then relaxes to 1e-8).
-        proximal: ``ρ`` added to the diagonal of ``Q`` so that it factors; the
-            interior point keeps ``ANCHOR ρ`` of it as a cost and the rest in its
-            Newton matrix only (no bias).
+        proximal: ``ρ`` added to the diagonal of ``Q`` so that it factors.
         backend: ``"ipm"`` or ``"qpax"`` (module docstring).
         rank_tolerance: of the active rows, for the active-set gradient.
     """
     if G.shape[0] == 0:
         return _kkt_solve(Q, q, C, d, proximal)
-    if backend == "ipm" and C.shape[0] == 0:
-        anchor = ANCHOR * proximal
-        Q_anchored = linalg.add_diagonal(Q, anchor)
-        return _solve_ipm(Q_anchored, q, G, h, iterations, tolerance, kappa, rank_tolerance, proximal - anchor)
     Q = linalg.add_diagonal(Q, proximal)
+    if backend == "ipm" and C.shape[0] == 0:
+        return _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance)
     return _solve_ineq(Q, q, G, h, C, d, iterations, tolerance, 1e-8 if kappa is None else kappa)
 
 
