@@ -133,7 +133,7 @@ def test_level_local_constraint_makes_level_2_infeasible(method, seed):
         np.testing.assert_allclose(t.A @ np.asarray(sol.x), t.A @ ref_xs[1], atol=1e-5)
 
 
-@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("dtype", [pytest.param(np.float64, marks=pytest.mark.slow), np.float32])  # RL runs in float32
 @pytest.mark.parametrize("where", ["level0", "level1", "constraint"])
 def test_nan_target_never_gives_nan(dtype, where):
     rng = np.random.default_rng(1)
@@ -280,7 +280,7 @@ def _fd_check(fun, args, eps=1e-4, rtol=0.05):
         assert abs(fd - an) <= rtol * max(abs(fd), 1e-3), (li, fd, an)
 
 
-@pytest.mark.parametrize("method", ["nullspace", "band"])
+@pytest.mark.parametrize("method", ["nullspace", pytest.param("band", marks=pytest.mark.slow)])
 def test_gradients_match_finite_differences(method):
     rng = np.random.default_rng(7)
     n = 5
@@ -320,6 +320,7 @@ def test_gradients_match_finite_differences(method):
     _fd_check(fun, args, rtol=0.05 if method == "nullspace" else 0.1)
 
 
+@pytest.mark.slow
 def test_tolerance_mode_reports_convergence():
     """Tolerance mode stops on qpax's test and reports convergence per level; too
     few fixed iterations are reported as not converged (and not solved)."""
@@ -340,7 +341,7 @@ def test_tolerance_mode_reports_convergence():
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(1500)  # six compiles of 2- to 4-level gradients; ~4 min alone on 2 cores
+@pytest.mark.timeout(1500)  # six compiles of 2- to 4-level gradients
 def test_float32_gradients_of_random_hierarchies_at_active_bounds():
     """jax.grad of r·x w.r.t. every level's target and the box bounds, on random
     hierarchies (2–4 levels, rank-deficient, redundant rows, an equality) whose
@@ -365,21 +366,22 @@ def test_float32_gradients_of_random_hierarchies_at_active_bounds():
             sol = qpjax.solve_hierarchy(levels, [ineq[0]._replace(h=h)], eq)
             return jnp.dot(sol.x, r), sol.x
 
-        grad = jax.jit(jax.vmap(jax.grad(lambda *a: loss(*a)[0], argnums=(0, 1))))
-        value = jax.jit(jax.vmap(loss))
+        # one compile per dtype: the finite differences reuse it (and ignore its gradient)
+        value_and_grad = jax.jit(jax.vmap(jax.value_and_grad(loss, argnums=(0, 1), has_aux=True)))
         g, x = {}, {}
         for dtype in (np.float64, np.float32):
             levels, ineq, eq = jax.tree.map(lambda a: jnp.asarray(a, dtype), stacked)
             args = ([[t.b for t in lv] for lv in levels], ineq[0].h, levels, ineq, eq)
-            flat = jax.tree.leaves(grad(*args))
+            (_, x_dtype), grads = value_and_grad(*args)
+            flat = jax.tree.leaves(grads)
             g[dtype] = np.concatenate([np.asarray(a, np.float64).reshape(B, -1) for a in flat], axis=1)
-            x[dtype] = np.asarray(value(*args)[1], np.float64)
+            x[dtype] = np.asarray(x_dtype, np.float64)
             if dtype == np.float64:
                 leaves, tree = jax.tree.flatten(args[:2])
                 rng = np.random.default_rng(structure + 10)
                 dirs = [rng.normal(size=np.shape(a)) for a in leaves]
                 shifted = lambda e: jax.tree.unflatten(tree, [a + e * d for a, d in zip(leaves, dirs)])
-                at = lambda e: np.asarray(value(*shifted(e), *args[2:])[0])
+                at = lambda e: np.asarray(value_and_grad(*shifted(e), *args[2:])[0][0])
                 fd = (at(1e-6) - at(-1e-6)) / 2e-6
                 an = np.sum(g[dtype] * np.concatenate([d.reshape(B, -1) for d in dirs], axis=1), axis=1)
                 fd_ok = np.abs(an - fd) <= 0.05 * np.abs(fd) + 1e-4

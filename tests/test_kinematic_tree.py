@@ -106,6 +106,7 @@ def test_reference_and_root_frames(panda):
     np.testing.assert_allclose(twist_in_ref, J @ best, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_strict_hierarchy_and_weights_on_the_arm(panda):
     rng = np.random.default_rng(2)
     q = panda.key_qpos[0] + rng.normal(size=7) * 0.2
@@ -214,6 +215,7 @@ def test_closed_loop_limits_hold(panda, closed_loop):
     assert np.all(np.abs(force) <= np.array([87] * 4 + [12] * 3) + 1e-6)
 
 
+@pytest.mark.slow
 def test_force_output_from_velocity_and_velocity_from_force(arm3):
     rng = np.random.default_rng(3)
     q, qd = np.array([0.2, 0.5, 0.7]), rng.normal(size=3) * 0.3
@@ -305,8 +307,9 @@ def test_batched_equals_loop_and_gradient_matches_fd(arm3):
         return jnp.sum((kin.pos[tip] - goal) ** 2)
 
     x0 = (jnp.asarray(10.0), jnp.asarray(targets[0]))
-    g = jax.jit(jax.grad(tracking_error))(x0)
-    f = jax.jit(tracking_error)
+    value_and_grad = jax.jit(jax.value_and_grad(tracking_error))  # one compile; FD reuses it
+    g = value_and_grad(x0)[1]
+    f = lambda x: value_and_grad(x)[0]
     eps = 1e-5
     fd_gain = (f((x0[0] + eps, x0[1])) - f((x0[0] - eps, x0[1]))) / (2 * eps)
     np.testing.assert_allclose(g[0], fd_gain, rtol=0.05)

@@ -131,6 +131,7 @@ def _servo_states(servo, B, seed):
     return q, targets
 
 
+@pytest.mark.slow
 def test_continuous_joint_no_false_solution(servo, servo_controller):
     """The continuous joint contributes no position row (its bounds are ±inf); the
     float32 answers agree with the float64 reference. The same states with the
@@ -258,15 +259,15 @@ def test_float32_gradients_at_active_bounds_match_float64(panda3):
         p = dict(p, reach=p["reach"]._replace(position_gain=gain))
         return jnp.sum(c.solve(p, d).joint_velocity ** 2)
 
-    grad = jax.jit(jax.vmap(jax.grad(loss)))
-    value = jax.jit(jax.vmap(loss))
+    value_and_grad = jax.jit(jax.vmap(jax.value_and_grad(loss)))  # one compile a dtype; FD reuses it
     g = {}
     for dtype in (jnp.float64, F32):
         p, d = _panda_inputs(panda, c, B, dtype, seed=7)
-        g[dtype] = np.asarray(grad(p["reach"].position_gain, p, d), np.float64)
+        g[dtype] = np.asarray(value_and_grad(p["reach"].position_gain, p, d)[1], np.float64)
     p, d = _panda_inputs(panda, c, B, jnp.float64, seed=7)
     gain, eps = p["reach"].position_gain, 1e-5
-    fd = (np.asarray(value(gain + eps, p, d)) - np.asarray(value(gain - eps, p, d))) / (2 * eps)
+    value = lambda gain: np.asarray(value_and_grad(gain, p, d)[0])
+    fd = (value(gain + eps) - value(gain - eps)) / (2 * eps)
     scale = 1e-3 * (1 + np.abs(fd).max())
     np.testing.assert_allclose(g[jnp.float64], fd, rtol=0.05, atol=scale)
     g32, g64 = g[F32], g[jnp.float64]

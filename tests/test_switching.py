@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+import pytest
 
 import qpjax
 from qpjax import constraints as C
@@ -27,6 +28,7 @@ def build(with_posture=True, with_velocity=True):
     return ctrl.build(), model
 
 
+@pytest.mark.slow  # the per-class switch is in the fast tier: tests/test_contract.py
 def test_switching_equals_rebuilding_with_one_compilation():
     full, model = build()
     B = 3
