@@ -88,9 +88,8 @@ def _primal_gram_schmidt(F, rtol):
     U, Rt = _orthonormal_rows(F.T, rtol)  # Fᵀ = Rᵀ U: U's rows are F's orthonormal columns
     R = Rt.T
     R = R + jnp.diag((jnp.diagonal(R) == 0).astype(F.dtype))  # a dependent column's x_j is 0
-    X = jax.vmap(lambda u: back_substitute(R, u), in_axes=1, out_axes=1)(
-        U
-    )  # R̃⁻¹ U: a basic least-squares solution per column
+    # R̃⁻¹ U: a basic least-squares solution per column of U
+    X = jax.vmap(lambda u: back_substitute(R, u), in_axes=1, out_axes=1)(U)
     return X - P @ X, P
 
 
