@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
-from qpjax import models, rotation
+from qpjax import kinematics, models, rotation
 from qpjax.envs.common import TaskEnv, control_steps, finish_step
 from qpjax.envs.state import State
 
@@ -48,7 +48,7 @@ class ArmReach(TaskEnv):
 
     def __init__(self, control_dt: float = 0.01, episode_seconds: float = 3.0, target_range: float = 0.5):
         self.model = models.panda()
-        self.mjx_model = mjx.put_model(self.model)
+        self.mjx_model = kinematics.put_model(self.model)
         self.n_substeps, self.episode_steps = control_steps(self.model, control_dt, episode_seconds)
         self.control_dt = float(control_dt)
         self.target_range = float(target_range)
@@ -70,7 +70,7 @@ class ArmReach(TaskEnv):
         k_target, k_start = jax.random.split(rng)
         dtype = self.q_home.dtype
         q_target = self._clip_q(self.q_home + jax.random.uniform(k_target, (7,), dtype, -1, 1) * self.target_range)
-        blank = mjx.make_data(self.mjx_model)
+        blank = kinematics.make_data(self.mjx_model)
         p_target, R_target = self.tcp_pose(mjx.kinematics(self.mjx_model, blank.replace(qpos=q_target)))
         q0 = self._clip_q(self.q_home + jax.random.uniform(k_start, (7,), dtype, -0.1, 0.1))
         # kinematics only: the observation needs the TCP pose, and mjx.step recomputes the rest

@@ -27,7 +27,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from qpjax import models, rotation
+from qpjax import kinematics, models, rotation
 from qpjax.envs.common import TaskEnv, control_steps, finish_step
 from qpjax.envs.state import State
 
@@ -58,7 +58,7 @@ class AUVStationKeeping(TaskEnv):
         yaw_range: float = float(np.pi / 4),
     ):
         self.model = models.load("rov8")
-        self.mjx_model = mjx.put_model(self.model)
+        self.mjx_model = kinematics.put_model(self.model)
         self.n_substeps, self.episode_steps = control_steps(self.model, control_dt, episode_seconds)
         self.control_dt = float(control_dt)
         self.max_current = float(max_current)
@@ -83,7 +83,7 @@ class AUVStationKeeping(TaskEnv):
         heading = jax.random.uniform(k_dir, (), dtype, -jnp.pi, jnp.pi)
         current = speed * jnp.stack([jnp.cos(heading), jnp.sin(heading), 0.0 * heading])
         # kinematics only: the observation needs the pose, and mjx.step recomputes the rest
-        data = mjx.kinematics(self.mjx_model, mjx.make_data(self.mjx_model))
+        data = mjx.kinematics(self.mjx_model, kinematics.make_data(self.mjx_model))
         info = {
             "target_position": position,
             "target_orientation": quat,

@@ -63,6 +63,22 @@ HYPERPARAMETERS = dict(
 )
 
 
+def initialize_distributed(coordinator_address: str, num_processes: int, process_id: int) -> None:
+    """Join a multi-process run (``jax.distributed.initialize``) in which :func:`train`
+    trains one policy over every process's devices.
+
+    Call it in every process before anything else uses jax. On CPUs the
+    processes exchange gradients through gloo (``jax_cpu_collectives_implementation``).
+    brax 0.14's PPO averages its pmapped metrics eagerly, which jax ≥ 0.9's
+    shard_map-based pmap cannot do for arrays spanning processes, so this also
+    selects jax's classic pmap (``jax_pmap_shmap_merge = False``). Only process 0
+    evaluates (brax): the other processes' records have an empty curve.
+    """
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.config.update("jax_pmap_shmap_merge", False)
+    jax.distributed.initialize(coordinator_address, num_processes=num_processes, process_id=process_id)
+
+
 def curve_record(curve: list[dict], t0: float, finished: bool) -> dict:
     """A learning curve and what is read off it: env steps and wall time (since
     ``t0``, ``time.perf_counter``) to the first evaluation at ≥ 90 % success,
@@ -103,7 +119,7 @@ def train(
         with_params: return ``(record, params)``, ``params`` brax's
             ``(normalizer, policy, value)`` parameters.
 
-    Several processes (``jax.distributed.initialize`` before the call) train one
+    Several processes (:func:`initialize_distributed` before the call) train one
     policy together: brax's PPO splits the envs over every process's devices and
     averages the gradients over all of them.
     """

@@ -165,6 +165,25 @@ def controller_model(model: mujoco.MjModel) -> mujoco.MjModel:
     return m
 
 
+def device() -> jax.Device:
+    """The device MJX models and data go on: this process's first device.
+
+    MJX's own default is ``jax.devices()[0]``, which under ``jax.distributed``
+    belongs to process 0 only; every other process then holds arrays it cannot
+    address."""
+    return jax.local_devices()[0]
+
+
+def put_model(model: mujoco.MjModel) -> mjx.Model:
+    """``mjx.put_model`` on this process's device (:func:`device`)."""
+    return mjx.put_model(model, device=device())
+
+
+def make_data(m: mjx.Model) -> mjx.Data:
+    """``mjx.make_data`` on this process's device (:func:`device`)."""
+    return mjx.make_data(m, device=device())
+
+
 def _stages(m: mjx.Model, d: mjx.Data) -> mjx.Data:
     d = mjx.kinematics(m, d)
     d = mjx.com_pos(m, d)

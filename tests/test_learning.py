@@ -1,5 +1,13 @@
-"""The learning pipelines: a tiny brax PPO run through the QP action layer, and
-the differentiable-tuning gradient against central finite differences."""
+"""The learning pipelines: a tiny brax PPO run through the QP action layer in two
+processes, the differentiable-tuning and APG gradients against central finite
+differences."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -13,17 +21,45 @@ from qpjax.envs import tuning as tune_gains
 pytestmark = pytest.mark.slow  # compile-heavy: the full suite only (`pytest -m "not slow"` skips it)
 
 
-def test_tiny_ppo_through_the_action_layer_runs():
-    record = training.train(
-        "AUVStationKeepingWrench", "tiny", seed=0, env_kwargs={"episode_seconds": 0.2}, progress=False
-    )
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def test_two_processes_train_one_ppo_policy_through_the_action_layer():
+    """jax.distributed on localhost, one CPU device per process: brax's PPO splits the
+    envs over both and averages the gradients, so both end with the same policy."""
+    script = Path(__file__).resolve().parent / "scripts" / "distributed_ppo.py"
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    port = str(_free_port())
+    procs = [
+        subprocess.Popen(
+            [sys.executable, str(script), port, str(i)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+        for i in range(2)
+    ]
+    outs = [p.communicate(timeout=900) for p in procs]
+    for p, (out, err) in zip(procs, outs):
+        assert p.returncode == 0, out[-3000:] + err[-3000:]
+    tagged = ("PARAMS ", "DEVICES ", "CURVE ")
+    lines = [dict(ln.split(" ", 1) for ln in out.splitlines() if ln.startswith(tagged)) for out, _ in outs]
+    assert [ln["DEVICES"] for ln in lines] == ["2 1", "2 1"]
+    # brax draws each process's envs from its own key (fold_in(process_id)): the
+    # parameters agree only if every update averaged the gradients of both
+    assert lines[0]["PARAMS"] == lines[1]["PARAMS"]
+    curve = json.loads(lines[0]["CURVE"])  # brax evaluates on process 0 only
+    assert json.loads(lines[1]["CURVE"]) == []
     # one evaluation, after training (brax compiles its evaluator a second time for
     # the initial eval's parameters, ~40 s on CI's CPU, so the tiny config skips it)
-    assert len(record["curve"]) == 1
-    assert record["curve"][-1]["step"] >= training.CONFIGS["tiny"]["num_timesteps"]
-    for c in record["curve"]:
-        assert np.isfinite(c["reward"]) and np.isfinite(c["position_error"])
-        assert 0.0 <= c["success"] <= 1.0
+    assert len(curve) == 1
+    assert curve[-1]["step"] >= training.CONFIGS["tiny"]["num_timesteps"]
+    assert np.isfinite(curve[-1]["reward"]) and np.isfinite(curve[-1]["position_error"])
+    assert 0.0 <= curve[-1]["success"] <= 1.0
 
 
 def test_tuning_gradient_matches_finite_differences():

@@ -148,13 +148,12 @@ class BuiltController:
     """
 
     def __init__(self, builder: ControllerBase, variables: Variables):
-        from mujoco import mjx
 
         from qpjax import kinematics
 
         self.ctx, self.spec, self.options, self.variables = builder.ctx, builder.spec, builder.options, variables
         self.model = builder.ctx.model
-        self.mjx_model = mjx.put_model(kinematics.controller_model(self.model))
+        self.mjx_model = kinematics.put_model(kinematics.controller_model(self.model))
         self.frames = tuple(self.ctx.frames.values())
         self._defaults = default_params(self.spec, self.ctx)
 
@@ -196,9 +195,9 @@ def make_data(mjx_model, qpos=None, qvel=None):
 
     Its floating-point fields take the dtype of ``qpos`` when given (float32
     ``qpos`` gives a float32 state also under ``jax_enable_x64``)."""
-    from mujoco import mjx
+    from qpjax import kinematics
 
-    d = mjx.make_data(mjx_model)
+    d = kinematics.make_data(mjx_model)
     if qpos is not None:
         qpos = jnp.asarray(qpos)
         if jnp.issubdtype(qpos.dtype, jnp.floating) and qpos.dtype != d.qpos.dtype:
