@@ -3,6 +3,7 @@ actions, same budget, same seeds: learning curves (success vs env steps and vs
 wall time, mean and spread over seeds), env steps and wall time to 90 % success.
 
     python -m benchmarks.train_ppo --variants auv-raw auv-twist --seeds 0 1 2 --config small   # CPU
+    python -m benchmarks.train_ppo --variants arm3-raw arm3-twist --seeds 0 1 2 --name arm3    # CPU
     python -m benchmarks.train_ppo --variants arm-raw arm-twist --seeds 0 1 2 --config full    # GPU
 
 A variant is an env (a registered core) with its env and action-layer keyword
@@ -40,12 +41,18 @@ VARIANTS = {
     "auv-raw-lr": ("AUVStationKeeping", {}, {"learning_rate": 1e-3}),
     "arm-raw": ("ArmReach", {}),
     "arm-twist": ("ArmReachTwist", {}),
+    # the 3-joint arm reaching positions: the CPU-sized arm comparison
+    "arm3-raw": ("ArmReach", {"robot": "arm3"}),
+    "arm3-twist": ("ArmReachTwist", {"robot": "arm3"}),
+    # ... at 20 Hz (each action held 50 ms; default 100 Hz)
+    "arm3-raw-20hz": ("ArmReach", {"robot": "arm3", "control_dt": 0.05}),
+    "arm3-twist-20hz": ("ArmReachTwist", {"robot": "arm3", "control_dt": 0.05}),
 }
 # episode lengths (s): long enough to reach the farthest target at the action layer's speed limits
 EPISODE_SECONDS = {
-    "tiny": {"arm": 0.2, "auv": 0.2},
-    "small": {"arm": 2.0, "auv": 5.0},
-    "full": {"arm": 2.0, "auv": 5.0},
+    "tiny": {"arm": 0.2, "arm3": 0.2, "auv": 0.2},
+    "small": {"arm": 2.0, "arm3": 2.0, "auv": 5.0},
+    "full": {"arm": 2.0, "arm3": 2.0, "auv": 5.0},
 }
 
 

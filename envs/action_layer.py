@@ -10,8 +10,9 @@ brax's trainer and :mod:`qpjax.envs.gym`). The controller's status goes to
 ``info["qp_status"]``; when the QP fails the controller's safe fallback is
 applied (arm: zero joint velocity with gravity compensation; AUV: zero thrust).
 
-* :class:`ArmTwistLayer` — action ``a ∈ [-1, 1]^(6+k)``: the TCP twist
-  ``[v; ω] = [0.5 m/s · a₀:₃; 1.5 rad/s · a₃:₆]`` (world frame) at level 0, a
+* :class:`ArmTwistLayer` — action ``a ∈ [-1, 1]^(6+k)``: the tool site's twist
+  ``[v; ω] = [0.5 m/s · a₀:₃; 1.5 rad/s · a₃:₆]`` (world frame; a position-reach
+  env such as ``ArmReach("arm3")`` takes ``v`` only, ``a ∈ [-1, 1]^(3+k)``) at level 0, a
   posture at level 1, hard joint position, velocity and torque limits; the
   last ``k`` entries (optional) are log-weights of named tasks,
   ``w = w₀ · exp(2 a)``.
@@ -65,7 +66,7 @@ class ArmTwistLayer:
             include_bias_force_in_command=True,
             options=qpjax.SolverOptions(iterations=iterations),
         )
-        ctrl.add_task("twist", tasks.BodyVelocityTask("tcp"), priority=0)
+        ctrl.add_task("twist", tasks.BodyVelocityTask(env.site_name), priority=0)
         ctrl.add_task("posture", tasks.JointPositionTask(), priority=1, weight=0.1)
         ctrl.add_task("damping", tasks.JointVelocityTask(), priority=1, weight=0.01)
         ctrl.add_constraint("position", constraints.JointPositionConstraint())
@@ -78,22 +79,27 @@ class ArmTwistLayer:
                 f"log_weights: unknown tasks {unknown}; the layer's level-1 tasks are posture, damping"
             )
         self.log_weights = tuple(log_weights)
-        self.scale = np.array([max_linear] * 3 + [max_angular] * 3)
+        self.n_twist = 6 if env.orientation else 3  # a position reach commands the linear velocity only
+        self.scale = np.array([max_linear] * 3 + [max_angular] * 3)[: self.n_twist]
         params = self.controller.init_params()
+        params["twist"] = params["twist"]._replace(selection=np.array([1.0] * 3 + [float(env.orientation)] * 3))
         params["posture"] = params["posture"]._replace(target=np.asarray(env.model.key_qpos[0]))
         self.params = params
 
     @property
     def action_size(self) -> int:
-        return 6 + len(self.log_weights)
+        return self.n_twist + len(self.log_weights)
 
     def command(self, state: State, action: jax.Array):
         """``(τ, cmd)``: the joint torques (bias included) and the controller's command."""
         a = jnp.clip(action, -1.0, 1.0)
+        n = self.n_twist
         p = dict(self.params)
-        p["twist"] = p["twist"]._replace(target=a[:6] * self.scale)
+        p["twist"] = p["twist"]._replace(
+            target=jnp.zeros(6, a.dtype).at[:n].set(a[:n] * jnp.asarray(self.scale, a.dtype))
+        )
         for i, name in enumerate(self.log_weights):
-            p[name] = p[name]._replace(weight=p[name].weight * jnp.exp(2.0 * a[6 + i]))
+            p[name] = p[name]._replace(weight=p[name].weight * jnp.exp(2.0 * a[n + i]))
         cmd = self.controller.solve(p, state.pipeline_state)
         return cmd.joint_force, cmd
 

@@ -1,21 +1,27 @@
-"""ArmReach: the shipped 7-DoF Panda with torque actuators reaches random TCP poses.
+"""ArmReach: a shipped arm with torque actuators reaches random poses of its tool site.
+
+Two robots (``robot=``): ``"panda"`` (default), the 7-DoF Panda reaching TCP
+*poses* (site ``tcp``); ``"arm3"``, the 3-joint test arm reaching *positions* of
+its site ``tip`` (3 joints cannot also set an orientation) — the CPU-sized
+version of the task.
 
 Pure JAX core in brax / MuJoCo Playground form: ``reset(rng) -> State``,
 ``step(state, action) -> State``; jit and vmap it.
 
-* **Action** ``a ∈ [-1, 1]⁷``: joint torques ``τ = a ⊙ τ_max`` (the motors'
-  ``ctrlrange``: 87 N·m on joints 1–4, 12 N·m on 5–7), held for one control
+* **Action** ``a ∈ [-1, 1]ⁿ``: joint torques ``τ = a ⊙ τ_max`` (the motors'
+  ``ctrlrange``; Panda: 87 N·m on joints 1–4, 12 N·m on 5–7), held for one control
   period of ``control_dt`` = 10 ms (5 physics steps of 2 ms). No gravity
   compensation: a torque policy must learn it (see ``qpjax.envs.action_layer`` for
   the task-space action).
 * **Target**: the TCP pose at a random configuration ``q_home + U(-0.5, 0.5)``
   rad per joint (so it is reachable); the start is ``q_home + U(-0.1, 0.1)``.
-* **Observation** (30): ``q`` (7), ``q̇`` (7), TCP position (3), TCP rotation's
-  first two columns (6), position error ``p* − p`` (3), orientation error
-  ``log(R* Rᵀ)`` (3), the remaining episode fraction (1), all in the world frame.
+* **Observation** (``2n + 16`` = 30 for the Panda; position reach ``2n + 7`` = 13
+  for arm3): ``q`` (n), ``q̇`` (n), site position (3), [site rotation's
+  first two columns (6)], position error ``p* − p`` (3), [orientation error
+  ``log(R* Rᵀ)`` (3)], the remaining episode fraction (1), all in the world frame.
 * **Reward** per step: ``−‖e_p‖ − 0.2 ‖e_r‖ − 0.001 ‖τ/τ_max‖² + 1[success]``, with
-  ``e_p`` in metres and ``e_r`` in radians.
-* **Success**: ``‖e_p‖ < 1 cm`` and ``‖e_r‖ < 0.1 rad``. ``metrics["success"]``
+  ``e_p`` in metres and ``e_r`` in radians (no ``e_r`` term for a position reach).
+* **Success**: ``‖e_p‖ < 1 cm`` and (pose reach) ``‖e_r‖ < 0.1 rad``. ``metrics["success"]``
   is the success at the episode's last step (0 before it), so brax's episode sum
   of it is the success rate; ``metrics["success_now"]`` is the running one.
 * **Done**: the episode ends after ``episode_seconds`` (truncation, counted in
@@ -32,27 +38,37 @@ from mujoco import mjx
 from qpjax import kinematics, models, rotation
 from qpjax.envs.common import TaskEnv, control_steps, finish_step
 from qpjax.envs.state import State
+from qpjax.errors import ConfigurationError
 
 SUCCESS_POSITION = 0.01  # m
 SUCCESS_ORIENTATION = 0.1  # rad
+# robot -> (shipped model, tool site, whether the target includes an orientation)
+ROBOTS = {"panda": ("panda", "tcp", True), "arm3": ("arm3", "tip", False)}
 
 
 class ArmReach(TaskEnv):
     """The arm-reaching task with joint-torque actions.
 
     Args:
+        robot: a key of :data:`ROBOTS` (``"panda"``: pose reach; ``"arm3"``: position reach).
         control_dt: control period (s); a multiple of the model's 2 ms step.
         episode_seconds: episode length (s).
         target_range: half-width (rad) of the joint box the target pose is drawn from.
     """
 
-    def __init__(self, control_dt: float = 0.01, episode_seconds: float = 3.0, target_range: float = 0.5):
-        self.model = models.panda()
+    def __init__(
+        self, robot: str = "panda", control_dt: float = 0.01, episode_seconds: float = 3.0, target_range: float = 0.5
+    ):
+        if robot not in ROBOTS:
+            raise ConfigurationError(f"robot must be one of {sorted(ROBOTS)}, got {robot!r}")
+        model_name, self.site_name, self.orientation = ROBOTS[robot]
+        self.robot = robot
+        self.model = models.load(model_name)
         self.mjx_model = kinematics.put_model(self.model)
         self.n_substeps, self.episode_steps = control_steps(self.model, control_dt, episode_seconds)
         self.control_dt = float(control_dt)
         self.target_range = float(target_range)
-        self.site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "tcp")
+        self.site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, self.site_name)
         self.q_home = jnp.asarray(self.model.key_qpos[0])
         self.q_low = jnp.asarray(self.model.jnt_range[:, 0])
         self.q_high = jnp.asarray(self.model.jnt_range[:, 1])
@@ -61,7 +77,7 @@ class ArmReach(TaskEnv):
 
     @property
     def observation_size(self) -> int:
-        return 30
+        return 2 * self.model.nq + (16 if self.orientation else 7)
 
     def tcp_pose(self, data: mjx.Data):
         return data.site_xpos[self.site], data.site_xmat[self.site].reshape(3, 3)
@@ -69,10 +85,11 @@ class ArmReach(TaskEnv):
     def reset(self, rng: jax.Array) -> State:
         k_target, k_start = jax.random.split(rng)
         dtype = self.q_home.dtype
-        q_target = self._clip_q(self.q_home + jax.random.uniform(k_target, (7,), dtype, -1, 1) * self.target_range)
+        n = self.model.nq
+        q_target = self._clip_q(self.q_home + jax.random.uniform(k_target, (n,), dtype, -1, 1) * self.target_range)
         blank = kinematics.make_data(self.mjx_model)
         p_target, R_target = self.tcp_pose(mjx.kinematics(self.mjx_model, blank.replace(qpos=q_target)))
-        q0 = self._clip_q(self.q_home + jax.random.uniform(k_start, (7,), dtype, -0.1, 0.1))
+        q0 = self._clip_q(self.q_home + jax.random.uniform(k_start, (n,), dtype, -0.1, 0.1))
         # kinematics only: the observation needs the TCP pose, and mjx.step recomputes the rest
         data = mjx.kinematics(self.mjx_model, blank.replace(qpos=q0))
         info = {
@@ -102,8 +119,11 @@ class ArmReach(TaskEnv):
         return finish_step(state, data, info, obs, reward, ep, er, success, self.episode_steps)
 
     def errors(self, data: mjx.Data, info: dict):
-        """``(e_p, e_r)``: position error ``p* − p`` and orientation error ``log(R* Rᵀ)`` (world)."""
+        """``(e_p, e_r)``: position error ``p* − p`` and orientation error ``log(R* Rᵀ)``
+        (world; ``e_r = 0`` for a position reach)."""
         p, R = self.tcp_pose(data)
+        if not self.orientation:
+            return info["target_position"] - p, jnp.zeros(3, p.dtype)
         R_target = rotation.quaternion_to_matrix(info["target_orientation"])
         return info["target_position"] - p, rotation.log(R_target @ R.T)
 
@@ -111,7 +131,8 @@ class ArmReach(TaskEnv):
         p, R = self.tcp_pose(data)
         e_p, e_r = self.errors(data, info)
         remaining = 1.0 - info["t"].astype(p.dtype) / self.episode_steps
-        obs = jnp.concatenate([data.qpos, data.qvel, p, R[:, 0], R[:, 1], e_p, e_r, remaining[None]])
+        pose = [p, R[:, 0], R[:, 1], e_p, e_r] if self.orientation else [p, e_p]
+        obs = jnp.concatenate([data.qpos, data.qvel, *pose, remaining[None]])
         return obs, e_p, e_r
 
     def _clip_q(self, q):

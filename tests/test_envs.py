@@ -131,6 +131,38 @@ def test_nan_action_gives_status_and_safe_command(arm_twist):
     assert np.max(np.abs(np.asarray(s.pipeline_state.qvel))) < 1e-3
 
 
+def test_arm3_position_reach_through_the_layer():
+    """ArmReach("arm3"): a 13-entry observation that is C MuJoCo's tip position and
+    error, 3 twist actions, and the tip moving at the commanded linear velocity."""
+    env = gym_env("qpjax/ArmReachTwist-v0", robot="arm3")
+    core, step, reset = env.core, env._step, env._reset
+    assert (core.observation_size, core.action_size) == (13, 3)
+    s = reset(jax.random.PRNGKey(4))
+    a = jnp.array([-0.1, 0.1, 0.1], jnp.float32)  # in, sideways and up: away from the stretched-out singularity
+    for _ in range(10):
+        s = step(s, a)
+    _, p0 = tcp_twist_c(core, s.pipeline_state)
+    for _ in range(9):
+        s = step(s, a)
+    before, s = s, step(s, a)
+    twist, p = tcp_twist_c(core, s.pipeline_state)
+    target = np.asarray(a) * 0.5  # m/s
+    np.testing.assert_allclose(twist[:3], target, atol=0.05 * np.linalg.norm(target))
+    np.testing.assert_allclose((p - p0) / 0.1, target, atol=0.05 * np.linalg.norm(target))
+    assert float(s.metrics["qp_solved"]) == 1.0
+    # the observation is what C MuJoCo's mj_step gives for the layer's torques (site
+    # position from the kinematics at the start of the last physics step, as in mj_step)
+    m = core.model
+    d = mjx.get_data(m, before.pipeline_state)
+    d.ctrl[:] = np.asarray(jax.jit(core.layer.command)(before, a)[0])
+    for _ in range(core.env.n_substeps):
+        mujoco.mj_step(m, d)
+    obs = np.asarray(s.obs)
+    np.testing.assert_allclose(obs[:6], np.concatenate([d.qpos, d.qvel]), atol=1e-4)
+    np.testing.assert_allclose(obs[6:9], d.site_xpos[core.env.site], atol=1e-5)
+    np.testing.assert_allclose(obs[9:12], np.asarray(s.info["target_position"]) - d.site_xpos[core.env.site], atol=1e-5)
+
+
 def test_action_wrapper_equals_task_space_env():
     """The Gymnasium ActionWrapper over the raw-thrust env steps exactly as the
     registered task-space env does."""
@@ -176,6 +208,8 @@ def test_layer_arguments_are_checked_early():
         envs.ArmReach(control_dt=0.003)
     with pytest.raises(ValueError, match="unknown env 'Nope'"):
         envs.make_core("Nope")
+    with pytest.raises(ValueError, match="robot must be one of \\['arm3', 'panda'\\], got 'ur5'"):
+        envs.ArmReach(robot="ur5")
 
 
 def test_brax_autoreset_draws_fresh_states_only_where_episodes_end():
