@@ -1,9 +1,10 @@
 """Rotations: NaN-safe log map of rotation matrices (jnp.where on both sides)."""
 
+import jax
 import jax.numpy as jnp
 
 
-def matrix_to_quaternion(R):
+def matrix_to_quaternion(R: jax.Array) -> jax.Array:
     """``(3, 3)`` rotation → unit quaternion ``[w, x, y, z]`` with ``w ≥ 0`` (Shepperd)."""
     m00, m11, m22 = R[0, 0], R[1, 1], R[2, 2]
     tr = m00 + m11 + m22
@@ -21,7 +22,7 @@ def matrix_to_quaternion(R):
     return jnp.where(q[0] < 0, -q, q)
 
 
-def log(R):
+def log(R: jax.Array) -> jax.Array:
     """Rotation vector ``θ u`` of ``R`` (``θ ∈ [0, π]``), finite for every input."""
     q = matrix_to_quaternion(R)
     v = q[1:]
@@ -34,7 +35,7 @@ def log(R):
     return scale * v
 
 
-def quaternion_to_matrix(q):
+def quaternion_to_matrix(q: jax.Array) -> jax.Array:
     """Unit quaternion ``[w, x, y, z]`` (MuJoCo's order; normalized here) → ``(3, 3)``."""
     q = q / jnp.maximum(jnp.linalg.norm(q), 1e-12)
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -47,6 +48,6 @@ def quaternion_to_matrix(q):
     )
 
 
-def skew(v):
+def skew(v: jax.Array) -> jax.Array:
     """``[v]×`` with ``skew(a) @ b = a × b``."""
     return jnp.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]], dtype=v.dtype)

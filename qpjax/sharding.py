@@ -14,6 +14,9 @@ The batch size must be a multiple of the device count.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
@@ -23,7 +26,7 @@ from qpjax.errors import ShapeError
 AXIS = "batch"
 
 
-def batch_mesh(devices=None) -> Mesh:
+def batch_mesh(devices: Sequence[jax.Device] | None = None) -> Mesh:
     """A 1-D mesh named ``"batch"`` over ``devices`` (default: all local devices)."""
     devices = jax.local_devices() if devices is None else list(devices)
     return Mesh(np.asarray(devices), (AXIS,))
@@ -34,7 +37,7 @@ def batch_sharding(mesh: Mesh) -> NamedSharding:
     return NamedSharding(mesh, PartitionSpec(AXIS))
 
 
-def shard_batch(tree, mesh: Mesh | None = None):
+def shard_batch(tree: Any, mesh: Mesh | None = None) -> Any:
     """Place every array of ``tree`` (leading axis = the batch) split over ``mesh``.
 
     Raises ``ValueError`` when a leaf's leading axis is not a multiple of the

@@ -21,6 +21,7 @@ Body tasks of the vehicle are lowered to vehicle tasks (``qpjax.tasks.vehicle``)
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
@@ -37,6 +38,7 @@ from qpjax.solver.hierarchy import solve_hierarchy
 from qpjax.solver.linalg import full_precision
 from qpjax.solver.options import SolverOptions
 from qpjax.solver.status import Status
+from qpjax.tasks.base import Task
 from qpjax.tasks.body import BodyForceTask, BodyPoseTask, BodyVelocityTask
 from qpjax.tasks.vehicle import VehicleForceTask, VehiclePoseTask, VehicleVelocityTask
 from qpjax.variables import JOINT_FORCE, Variables
@@ -66,10 +68,10 @@ class AUVController(ControllerBase):
         self,
         model: mujoco.MjModel,
         vehicle: str,
-        thrusters=None,
+        thrusters: Sequence[str] | None = None,
         dt: float = 0.02,
         options: SolverOptions = SolverOptions(),
-    ):
+    ) -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         if not (isinstance(dt, (int, float)) and dt > 0):
@@ -81,7 +83,7 @@ class AUVController(ControllerBase):
         super().__init__(ctx, options)
         self.vehicle = vehicle
 
-    def add_task(self, name, task, priority=0, weight=1.0):
+    def add_task(self, name: str, task: Task, priority: int = 0, weight: float = 1.0) -> AUVController:
         """As :meth:`ControllerBase.add_task`; body tasks of the vehicle are lowered to
         vehicle tasks (module docstring)."""
         lowered = {

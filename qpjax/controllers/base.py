@@ -8,7 +8,7 @@ A controller subclass decides the variables, the kinematics it computes from
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -21,6 +21,9 @@ from qpjax.solver.options import SolverOptions
 from qpjax.solver.terms import Inequality, LeastSquares
 from qpjax.tasks.base import Task
 from qpjax.variables import Variables
+
+if TYPE_CHECKING:
+    from mujoco import mjx
 
 
 class TaskEntry(NamedTuple):
@@ -89,7 +92,7 @@ class ControllerBase:
                 f"(it has {', '.join(self.allowed_variables)})"
             )
 
-    def add_task(self, name: str, task: Task, priority: int = 0, weight: float = 1.0):
+    def add_task(self, name: str, task: Task, priority: int = 0, weight: float = 1.0) -> ControllerBase:
         """Add ``task`` at ``priority`` (0 is the highest; gaps allowed) with ``weight``
         (its default; the weight is a traced param)."""
         self._check_open()
@@ -111,7 +114,7 @@ class ControllerBase:
         self.spec.default_weights[name] = float(w) if w.ndim == 0 else w
         return self
 
-    def add_constraint(self, name: str, constraint: Constraint):
+    def add_constraint(self, name: str, constraint: Constraint) -> ControllerBase:
         """Add a hard constraint; it holds on every level."""
         self._check_open()
         self.spec.check_name(name)
@@ -157,13 +160,13 @@ class BuiltController:
         self.frames = tuple(self.ctx.frames.values())
         self._defaults = default_params(self.spec, self.ctx)
 
-    def init_params(self, dtype=None) -> dict:
+    def init_params(self, dtype: jnp.dtype | type | None = None) -> dict:
         """Default params: ``{name: NamedTuple}`` of arrays (targets at ``qpos0``,
         weights as added, limits from the model), in ``dtype`` (default: jax's
         default float)."""
         return as_arrays(self._defaults, dtype)
 
-    def make_data(self, qpos=None, qvel=None):
+    def make_data(self, qpos: jax.Array | None = None, qvel: jax.Array | None = None) -> mjx.Data:
         """An ``mjx.Data`` of this model with ``qpos``/``qvel`` set (defaults:
         ``qpos0``, 0), in the dtype of ``qpos``."""
         return make_data(self.mjx_model, qpos, qvel)
@@ -190,7 +193,7 @@ def default_params(spec: ControllerSpec, ctx) -> dict:
     return params
 
 
-def make_data(mjx_model, qpos=None, qvel=None):
+def make_data(mjx_model: mjx.Model, qpos: jax.Array | None = None, qvel: jax.Array | None = None) -> mjx.Data:
     """An ``mjx.Data`` of ``mjx_model`` with ``qpos``/``qvel`` set (defaults: ``qpos0``, 0).
 
     Its floating-point fields take the dtype of ``qpos`` when given (float32

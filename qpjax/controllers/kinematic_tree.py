@@ -25,6 +25,7 @@ velocity, and zero joint force (bias compensation only, when it is included).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
@@ -75,12 +76,12 @@ class KinematicTreeController(ControllerBase):
         self,
         model: mujoco.MjModel,
         dt: float,
-        joints=None,
+        joints: Sequence[str] | None = None,
         velocity_output: bool = True,
         force_output: bool = False,
         include_bias_force_in_command: bool = True,
         options: SolverOptions = SolverOptions(),
-    ):
+    ) -> None:
         if not isinstance(model, mujoco.MjModel):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         if not (isinstance(dt, (int, float)) and dt > 0):

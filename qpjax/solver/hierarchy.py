@@ -25,7 +25,7 @@ Freezing (``SolverOptions.method``):
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -457,7 +457,7 @@ def level_costs(levels: Sequence, x: jax.Array) -> jax.Array:
     return jnp.stack(out)
 
 
-def levels_by_priority(prioritized) -> list[list]:
+def levels_by_priority(prioritized: Sequence[tuple[int, Any]]) -> list[list]:
     """Group ``(priority, term)`` pairs into levels, highest priority (lowest
     value) first. Gaps are allowed: priorities 0, 1, 10, 50 give four levels.
     Terms keep their given order within a level."""

@@ -119,7 +119,7 @@ class SolverOptions:
         "gradient_kappa": (1e-8, 1e-5),
     }
 
-    def resolved(self, dtype) -> "SolverOptions":
+    def resolved(self, dtype: jnp.dtype | type) -> "SolverOptions":
         """These options with every field left None set to its default for
         ``dtype`` (:attr:`DEFAULTS`): what a solve of that dtype uses."""
         single = jnp.finfo(dtype).bits <= 32
