@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from benchmarks.common import RESULTS, environment
-from benchmarks.train_ppo import EPISODE_SECONDS, VARIANTS, plot, print_summary, summarize
+from benchmarks.train_ppo import EPISODE_SECONDS, VARIANTS, plot, print_summary
 from qpjax.envs import apg, training
 
 
@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     def write(partial=None):
         runs = records + ([partial] if partial is not None else [])
         (out / f"{stem}.json").write_text(
-            json.dumps({"environment": env_info, "summary": summarize(runs), "runs": runs}, indent=1)
+            json.dumps({"environment": env_info, "summary": training.summarize(runs), "runs": runs}, indent=1)
         )
         plot(runs, out / f"{stem}.png", f"APG through the QP layer, {env_info['device']}")
 

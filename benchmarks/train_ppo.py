@@ -62,40 +62,14 @@ def variant_kwargs(name: str, config: str) -> tuple[str, dict, dict]:
     return env_name, dict(kwargs, episode_seconds=EPISODE_SECONDS[config][name.split("-")[0]]), (ppo or [{}])[0]
 
 
-def summarize(runs: list[dict]) -> dict:
-    """Per variant: seeds, final success and steps / wall time to 90 % (mean, min, max over seeds;
-    a seed that never reached 90 % counts as its budget and is reported in ``not_reached``)."""
-    out = {}
-    for label in dict.fromkeys(r["label"] for r in runs):
-        rs = [r for r in runs if r["label"] == label and r["curve"]]
-        if not rs:
-            continue
-        budget = max(r["curve"][-1]["step"] for r in rs)
-        steps = [r["steps_to_90"] if r["steps_to_90"] is not None else budget for r in rs]
-        wall = [r["wall_s_to_90"] if r["wall_s_to_90"] is not None else r["wall_s"] for r in rs]
-        final = [r["final_success"] for r in rs]
-        out[label] = {
-            "seeds": [r["seed"] for r in rs],
-            "finished": all(r["finished"] for r in rs),
-            "final_success_mean": float(np.mean(final)),
-            "final_success_min": float(np.min(final)),
-            "final_success_max": float(np.max(final)),
-            "steps_to_90_mean": float(np.mean(steps)),
-            "steps_to_90_min": int(np.min(steps)),
-            "steps_to_90_max": int(np.max(steps)),
-            "wall_s_to_90_mean": float(np.mean(wall)),
-            "not_reached": sum(r["steps_to_90"] is None for r in rs),
-        }
-    return out
-
-
 def print_summary(runs: list[dict]) -> None:
     """One line per variant: final success (mean [min, max]) and env steps to 90 %."""
-    for label, s in summarize(runs).items():
+    for label, s in training.summarize(runs).items():
         print(
             f"{label:>16}: final success {s['final_success_mean']:.2f} [{s['final_success_min']:.2f}, "
             f"{s['final_success_max']:.2f}], steps to 90 % {s['steps_to_90_mean']:,.0f} "
-            f"({s['not_reached']} of {len(s['seeds'])} seeds not reached)"
+            f"({s['not_reached']} of {len(s['seeds'])} seeds not reached), held from "
+            f"{s['steps_to_90_held_mean']:,.0f} ({s['not_held']} not held)"
         )
 
 
@@ -153,7 +127,8 @@ def main(argv=None) -> int:
     def write(partial=None):
         runs = [r for r in keep if (r["label"], r["seed"]) not in {(q["label"], q["seed"]) for q in records}]
         runs = runs + records + ([partial] if partial is not None else [])
-        path.write_text(json.dumps({"environment": env_info, "summary": summarize(runs), "runs": runs}, indent=1))
+        summary = training.summarize(runs)
+        path.write_text(json.dumps({"environment": env_info, "summary": summary, "runs": runs}, indent=1))
         plot(runs, out / f"{stem}.png", f"PPO (brax), {args.config} config, {env_info['device']}")
 
     for seed in args.seeds:
@@ -174,6 +149,7 @@ def main(argv=None) -> int:
                 )
             )
             write()
+    write()  # the summary and the plot also of runs done in earlier calls
     print_summary(records)
     return 0
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import time
 
 import jax
+import numpy as np
 
 from qpjax import envs
 from qpjax.envs.brax_training import wrap_for_brax_training
@@ -79,19 +80,65 @@ def initialize_distributed(coordinator_address: str, num_processes: int, process
     jax.distributed.initialize(coordinator_address, num_processes=num_processes, process_id=process_id)
 
 
+def held_from(curve: list[dict], level: float = 0.9) -> dict | None:
+    """The first evaluation from which every later one has success ≥ ``level``
+    (``None`` when the last is below): where a policy *keeps* the success rate,
+    not where it first touches it."""
+    held = None
+    for c in curve:
+        held = (held or c) if c["success"] >= level else None
+    return held
+
+
 def curve_record(curve: list[dict], t0: float, finished: bool) -> dict:
     """A learning curve and what is read off it: env steps and wall time (since
     ``t0``, ``time.perf_counter``) to the first evaluation at ≥ 90 % success,
-    the final success."""
+    env steps from which success stays ≥ 90 % (:func:`held_from`), the final success."""
     reached = [c for c in curve if c["success"] >= 0.9]
+    held = held_from(curve)
     return {
         "curve": list(curve),
         "steps_to_90": reached[0]["step"] if reached else None,
         "wall_s_to_90": reached[0]["wall_s"] if reached else None,
+        "steps_to_90_held": held["step"] if held else None,
         "final_success": curve[-1]["success"] if curve else None,
         "wall_s": time.perf_counter() - t0,
         "finished": finished,
     }
+
+
+def summarize(runs: list[dict]) -> dict:
+    """Per variant: seeds, final success and steps / wall time to 90 % (mean, min, max over seeds;
+    a seed that never reached 90 % counts as its budget and is reported in ``not_reached``)."""
+    out = {}
+    for label in dict.fromkeys(r["label"] for r in runs):
+        rs = [r for r in runs if r["label"] == label and r["curve"]]
+        if not rs:
+            continue
+        budget = max(r["curve"][-1]["step"] for r in rs)
+        steps = [r["steps_to_90"] if r["steps_to_90"] is not None else budget for r in rs]
+        held = [held_from(r["curve"]) for r in rs]
+        held_steps = [h["step"] if h is not None else budget for h in held]
+        wall = [r["wall_s_to_90"] if r["wall_s_to_90"] is not None else r["wall_s"] for r in rs]
+        final = [r["final_success"] for r in rs]
+        out[label] = {
+            "seeds": [r["seed"] for r in rs],
+            "finished": all(r["finished"] for r in rs),
+            "final_success_mean": float(np.mean(final)),
+            "final_success_min": float(np.min(final)),
+            "final_success_max": float(np.max(final)),
+            "steps_to_90_mean": float(np.mean(steps)),
+            "steps_to_90_min": int(np.min(steps)),
+            "steps_to_90_max": int(np.max(steps)),
+            "wall_s_to_90_mean": float(np.mean(wall)),
+            "not_reached": sum(r["steps_to_90"] is None for r in rs),
+            # from which evaluation on success stayed >= 90 % (a seed that ended below counts as its budget)
+            "steps_to_90_held_mean": float(np.mean(held_steps)),
+            "steps_to_90_held_min": int(np.min(held_steps)),
+            "steps_to_90_held_max": int(np.max(held_steps)),
+            "not_held": sum(h is None for h in held),
+        }
+    return out
 
 
 def train(
