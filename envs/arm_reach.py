@@ -54,16 +54,30 @@ class ArmReach(TaskEnv):
         control_dt: control period (s); a multiple of the model's 2 ms step.
         episode_seconds: episode length (s).
         target_range: half-width (rad) of the joint box the target pose is drawn from.
+        differentiable: physics without MJX's constraint solver (the joint limits'
+            only user), so that reverse mode (``qpjax.envs.apg``) differentiates the
+            step; the joint limits are then the QP layer's alone.
     """
 
     def __init__(
-        self, robot: str = "panda", control_dt: float = 0.01, episode_seconds: float = 3.0, target_range: float = 0.5
+        self,
+        robot: str = "panda",
+        control_dt: float = 0.01,
+        episode_seconds: float = 3.0,
+        target_range: float = 0.5,
+        differentiable: bool = False,
     ):
         if robot not in ROBOTS:
             raise ConfigurationError(f"robot must be one of {sorted(ROBOTS)}, got {robot!r}")
         model_name, self.site_name, self.orientation = ROBOTS[robot]
         self.robot = robot
         self.model = models.load(model_name)
+        if differentiable:
+            # no constraint solver in the physics: reverse mode cannot go through MJX's
+            # (a while loop), and with one iteration of it the reward after a step had a
+            # zero gradient in the torques; its only constraints here are the joint
+            # limits, which the QP layer keeps as hard constraints
+            self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
         self.mjx_model = kinematics.put_model(self.model)
         self.n_substeps, self.episode_steps = control_steps(self.model, control_dt, episode_seconds)
         self.control_dt = float(control_dt)
