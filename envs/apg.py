@@ -18,6 +18,7 @@ episodes; success is the env's ``metrics["success"]`` at the last step, as in
 from __future__ import annotations
 
 import time
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -165,6 +166,12 @@ def train(
             break
         key, k_step = jax.random.split(key)
         loss, grad, state = loss_and_grad(params, state, k_step)
+        if it == 0 and float(optax.global_norm(grad)) == 0.0:
+            warnings.warn(
+                f"APG on {env_name}: the first window's policy gradient is exactly zero (or was not finite and "
+                "skipped); reverse mode through MJX's constraint solver passes none (ArmReach: differentiable=True)",
+                stacklevel=2,
+            )
         updates, opt_state = optimizer.update(grad, opt_state, params)
         params = optax.apply_updates(params, updates)
         if bar is not None:
