@@ -2,7 +2,7 @@
 form), the QP action layer, and their Gymnasium faces.
 
 ==================================  ==========================================
-``ArmReach``                        Panda, joint-torque actions (``arm_reach.py``)
+``ArmReach``                        Panda (or ``robot="arm3"``), joint-torque actions (``arm_reach.py``)
 ``AUVStationKeeping``               8-thruster ROV, thrust actions (``auv_station_keeping.py``)
 ``TaskSpaceEnv`` + ``ArmTwistLayer`` / ``AUVVelocityLayer``
                                     task-space actions through a qpjax
