@@ -47,7 +47,7 @@ VARIANTS = {
     # ... at 20 Hz (each action held 50 ms; default 100 Hz)
     "arm3-raw-20hz": ("ArmReach", {"robot": "arm3", "control_dt": 0.05}),
     "arm3-twist-20hz": ("ArmReachTwist", {"robot": "arm3", "control_dt": 0.05}),
-    # reverse mode through the physics (one constraint-solver iteration): for benchmarks.train_apg
+    # reverse mode through the physics (no MJX constraint solver): for benchmarks.train_apg
     "arm3-twist-diff": ("ArmReachTwist", {"robot": "arm3", "differentiable": True}),
 }
 # episode lengths (s): long enough to reach the farthest target at the action layer's speed limits

@@ -33,11 +33,6 @@ class Setup:
 
     def __init__(self, model_name="panda", seconds=1.0, control_dt=0.01, radius=0.05):
         self.model = models.load(model_name)
-        # one constraint-solver iteration: MJX's solver is then a fixed computation that
-        # reverse mode can go through (its while loop is not); the QP keeps the joints
-        # inside their limits, so the physics' limit constraints are rarely active
-        self.model.opt.iterations = 1
-        self.model.opt.ls_iterations = 4
         site = SITES[model_name]
         self.substeps = int(round(control_dt / self.model.opt.timestep))
         ctrl = qpjax.KinematicTreeController(
@@ -82,7 +77,7 @@ def rollout_cost(theta, setup: Setup):
     p0["posture"] = p0["posture"]._replace(target=jnp.asarray(setup.q0, dtype))
     data = ctl.make_data(setup.q0)
     data = jax.tree.map(lambda a: a.astype(dtype) if jnp.issubdtype(a.dtype, jnp.floating) else a, data)
-    mm = ctl.mjx_model
+    mm = ctl.mjx_model  # the controller's copy: no constraints, so reverse mode goes through mjx.step
 
     def control(d, k):
         t = (k + 1) * setup.control_dt

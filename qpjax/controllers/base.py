@@ -151,7 +151,6 @@ class BuiltController:
     """
 
     def __init__(self, builder: ControllerBase, variables: Variables):
-
         from qpjax import kinematics
 
         self.ctx, self.spec, self.options, self.variables = builder.ctx, builder.spec, builder.options, variables
