@@ -16,9 +16,16 @@ importing qpjax after jax started its backends without the flag warns once
 when an EGL library is installed; mujoco reads it when first imported (and its
 import fails outright if ``MUJOCO_GL=egl`` names a library that is not there,
 as on a GPU node without ``libEGL``). A value already set is kept.
+
+**MJX's import.** ``mujoco.mjx`` prints ``Failed to import warp: No module named
+'warp'`` (and the same for ``mujoco_warp``) on every import where the optional
+Warp backend is not installed; qpjax imports it once with those two lines
+dropped. Any other output of that import, a broken Warp install's included, is kept.
 """
 
+import contextlib
 import ctypes.util
+import io
 import os
 import sys
 import warnings
@@ -58,3 +65,15 @@ def ensure_cpu_flags() -> None:
 def ensure_headless_gl() -> None:
     if sys.platform == "linux" and not os.environ.get("DISPLAY") and ctypes.util.find_library("EGL"):
         os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def import_mjx_quietly() -> None:
+    """Import ``mujoco.mjx`` without its "warp is not installed" lines on stdout."""
+    if "mujoco.mjx" in sys.modules:
+        return
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        import mujoco.mjx  # noqa: F401
+    for line in buf.getvalue().splitlines():
+        if not (line.startswith("Failed to import") and "No module named 'warp'" in line):
+            print(line)

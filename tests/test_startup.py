@@ -28,3 +28,17 @@ def test_import_first_sets_the_flag_silently():
     assert out.returncode == 0, out.stderr[-2000:]
     assert "--xla_cpu_use_fusion_emitters=false" in out.stdout
     assert "jax started its backends" not in out.stderr
+
+
+def test_import_prints_nothing_when_warp_is_absent():
+    """mujoco.mjx prints two "Failed to import warp" lines where Warp is not installed;
+    ``import qpjax`` (which imports MJX) leaves stdout empty, and MJX still works."""
+    import importlib.util
+
+    if importlib.util.find_spec("warp") is not None:
+        pytest.skip("warp is installed here")
+    code = "import qpjax, qpjax.envs; from mujoco import mjx; print(mjx.put_model.__name__)"
+    out = _run(code)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout == "put_model\n"
+    assert "Failed to import" not in out.stderr
