@@ -1,7 +1,7 @@
 """Freezing the strongly active rows of a solved level (``SolverOptions.freeze_active``),
 on and off: solved fraction, agreement with the float64 reference and time.
 
-Problems: the Panda controllers of ``benchmarks/peers.py`` (2 levels: TCP pose >
+Problems: the Panda controllers of ``qpjax.scenarios`` (2 levels: TCP pose >
 posture; 3 levels: position > orientation > posture; joint position and
 velocity limits; float32, 20 iterations a level) on its random states at batch
 1024, and the same with the TCP targets moved 0.5 m away (level 0 saturates
@@ -14,6 +14,7 @@ reference of ``qpjax/testing/reference.py``.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 
 import jax
@@ -22,7 +23,7 @@ import numpy as np
 
 import qpjax
 from benchmarks.common import environment, markdown_table, save, time_jax
-from benchmarks.peers import batched_inputs, panda_controller
+from qpjax.scenarios import panda_controller, panda_inputs
 from qpjax.solver.hierarchy import level_costs
 from qpjax.testing.reference import lexicographic, reference_hierarchy
 
@@ -30,9 +31,9 @@ B = 1024
 
 
 def run(levels, freeze, shift):
-    model, c = panda_controller(levels)
+    _, c = panda_controller(levels)
     c.options = dataclasses.replace(c.options, freeze_active=freeze)
-    params, data = batched_inputs(model, c, B)
+    params, data = panda_inputs(c, B)
     if shift:
         params["reach"] = params["reach"]._replace(
             position_target=params["reach"].position_target + jnp.asarray([0.5, 0.3, 0.2])
@@ -70,7 +71,8 @@ def run(levels, freeze, shift):
     return row
 
 
-def main():
+def main(argv=None):
+    argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter).parse_args(argv)
     rows = [
         run(levels, freeze, shift) for levels in ("2L", "3L") for shift in (False, True) for freeze in (False, True)
     ]

@@ -71,6 +71,28 @@ def time_jax(fn, *args, repeats: int = 7, min_time: float = 0.2):
     return max(first - run, 0.0), run
 
 
+def throughput_row(system: str, fn, *args, batch: int, repeats: int = 5, **extra) -> dict:
+    """One table row for a batched ``fn(*args)`` of ``batch`` problems: compile and run
+    seconds (:func:`time_jax`), solves/s, µs per solve, and the status fractions
+    (``solved_fraction``: ``SOLUTION_FOUND``, ``partial_fraction``: ``PARTIAL_SOLUTION_FOUND``)
+    when ``fn`` returns something with a ``status``; ``extra`` is added to the row."""
+    import numpy as np
+
+    from qpjax import Status
+
+    compile_s, run_s = time_jax(fn, *args, repeats=repeats)
+    row = dict(system=system, batch=batch, compile_s=compile_s, run_s=run_s, solves_per_s=batch / run_s)
+    row["us_per_solve"] = run_s / batch * 1e6
+    status = getattr(fn(*args), "status", None)
+    if status is not None:
+        status = np.asarray(status)
+        row["solved_fraction"] = float(np.mean(status == Status.SOLUTION_FOUND))
+        row["partial_fraction"] = float(np.mean(status == Status.PARTIAL_SOLUTION_FOUND))
+    row.update(extra)
+    print(row, flush=True)
+    return row
+
+
 def time_python(fn, repeats: int = 5, min_time: float = 0.2, sync=None):
     """Median seconds per call of ``fn()`` (Python loops, CPU peers; or launches on a
     device, with ``sync()`` waiting for the device at the end of each repeat)."""
@@ -90,6 +112,16 @@ def time_python(fn, repeats: int = 5, min_time: float = 0.2, sync=None):
         sync()
         runs.append((time.perf_counter() - t0) / loops)
     return statistics.median(runs)
+
+
+# the columns of a throughput table (:func:`throughput_row`'s keys), for :func:`markdown_table`
+THROUGHPUT_COLUMNS = [
+    ("system", "system", "s"),
+    ("batch", "batch", "d"),
+    ("solves/s", "solves_per_s", ".3g"),
+    ("µs/solve", "us_per_solve", ".3g"),
+    ("compile s", "compile_s", ".1f"),
+]
 
 
 def markdown_table(rows, columns) -> list[str]:

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from benchmarks.common import environment, markdown_table, save
-from benchmarks.peers import batched_inputs, panda_controller
+from qpjax.scenarios import panda_controller, panda_inputs
 from qpjax.solver import nullspace
 
 B = 1024
@@ -52,8 +52,8 @@ def decompose_rows() -> list[dict]:
 def controller_rows(grad: bool) -> list[dict]:
     rows = []
     for levels in ("1L", "2L", "3L", "2L-torque"):
-        model, c = panda_controller(levels)
-        params, data = batched_inputs(model, c, B)
+        _, c = panda_controller(levels)
+        params, data = panda_inputs(c, B)
         row = {"what": f"Panda {levels}, batch {B}", **lower_and_compile(jax.vmap(c.solve), params, data)}
         print(row, flush=True)
         rows.append(row)

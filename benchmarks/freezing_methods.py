@@ -142,10 +142,10 @@ def gradient_error(method, seeds):
     return dict(gradient_error_median=float(np.median(errs)), gradient_error_max=float(np.max(errs)))
 
 
-def main():
+def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=16)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     rows = {}
     for method in ("nullspace", "band", "equality"):
         r = {}

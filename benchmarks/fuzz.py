@@ -212,14 +212,14 @@ def env_fuzz(steps, seed):
     return rows
 
 
-def main():
+def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--problems", type=int, default=100_000, help="hierarchies per dtype")
     ap.add_argument("--states", type=int, default=33_000, help="controller states")
     ap.add_argument("--env-steps", type=int, default=6_400)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="print, write no results file")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     t0 = time.time()
     ctx = mp.get_context("spawn")
     with ctx.Pool(2) as pool:

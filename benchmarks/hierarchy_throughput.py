@@ -81,12 +81,12 @@ def daqp_loop(levels, ineq, count):
     return run, out, ok
 
 
-def main():
+def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024, 16384])
     ap.add_argument("--iterations", type=int, default=15)
     ap.add_argument("--skip-peer", action="store_true")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     env = environment()
     results = {"qpjax": [], "peer": None}
     for dtype, name in ((jnp.float32, "float32"), (jnp.float64, "float64")):

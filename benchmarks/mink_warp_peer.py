@@ -31,7 +31,7 @@ os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # leave GPU mem
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from benchmarks.common import environment, markdown_table, save, time_python  # noqa: E402
+from benchmarks.common import THROUGHPUT_COLUMNS, environment, markdown_table, save, time_python  # noqa: E402
 from benchmarks.peers import panda_controller, qpjax_rows, random_states  # noqa: E402
 from qpjax import models  # noqa: E402
 
@@ -86,11 +86,11 @@ def mink_warp_rows(batches, repeats=5, min_time=0.2, admm_iters=30):
     return rows
 
 
-def main():
+def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batches", type=int, nargs="+", default=None)
     ap.add_argument("--skip-qpjax", action="store_true")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     import jax
 
     gpu = jax.devices()[0].platform == "gpu"
@@ -114,13 +114,7 @@ def main():
         "",
         *markdown_table(
             rows,
-            [
-                ("system", "system", "s"),
-                ("batch", "batch", "d"),
-                ("solves/s", "solves_per_s", ".3g"),
-                ("µs/solve", "us_per_solve", ".3g"),
-                ("compile s", "compile_s", ".1f"),
-            ],
+            THROUGHPUT_COLUMNS,
         ),
     ]
     save("mink_warp", {"environment": env, "results": rows}, "\n".join(lines) + "\n")

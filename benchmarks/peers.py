@@ -46,107 +46,57 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from mujoco import mjx  # noqa: E402
 
-import qpjax  # noqa: E402
-from benchmarks.common import environment, save, time_jax, time_python  # noqa: E402
-from qpjax import constraints, models, tasks  # noqa: E402
+from benchmarks.common import (  # noqa: E402
+    THROUGHPUT_COLUMNS,
+    environment,
+    markdown_table,
+    save,
+    throughput_row,
+    time_jax,
+    time_python,
+)
+from qpjax import scenarios  # noqa: E402
+from qpjax.scenarios import panda_controller  # noqa: E402
 
 DT = 0.01
 ITERATIONS = 20
 
 
-def panda_controller(levels: str, backend: str = "ipm"):
-    """A Panda velocity controller; ``levels`` in 1L, 2L, 3L, 2L-torque."""
-    model = models.panda()
-    torque = levels == "2L-torque"
-    ctrl = qpjax.KinematicTreeController(
-        model, dt=DT, force_output=torque, options=qpjax.SolverOptions(iterations=ITERATIONS, backend=backend)
-    )
-    if levels == "3L":
-        ctrl.add_task("reach", tasks.BodyPoseTask("tcp", position_priority=0, orientation_priority=1), priority=0)
-        ctrl.add_task("posture", tasks.JointPositionTask(), priority=2, weight=0.1)
-    else:
-        ctrl.add_task("reach", tasks.BodyPoseTask("tcp"), priority=0)
-        ctrl.add_task("posture", tasks.JointPositionTask(), priority=0 if levels == "1L" else 1, weight=0.1)
-    ctrl.add_constraint("position", constraints.JointPositionConstraint())
-    ctrl.add_constraint("velocity", constraints.JointVelocityConstraint())
-    if torque:
-        ctrl.add_constraint("torque", constraints.JointForceConstraint())
-    return model, ctrl.build()
+def batched_inputs(model, controller, B, dtype=jnp.float32):
+    """``scenarios.panda_inputs``: configurations near home, reachable TCP targets."""
+    return scenarios.panda_inputs(controller, B, dtype=dtype)
 
 
 def random_states(model, B, seed=0):
-    """Joint configurations near home and reachable TCP targets (C MuJoCo FK)."""
+    """Joint configurations near home and reachable TCP targets (C MuJoCo FK), for the CPU peers."""
     rng = np.random.default_rng(seed)
     q = model.key_qpos[0] + rng.uniform(-0.3, 0.3, size=(B, model.nq))
-    qt = model.key_qpos[0] + rng.uniform(-0.3, 0.3, size=(B, model.nq))
-    d = mujoco.MjData(model)
-    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tcp")
-    n_fk = min(B, 256)  # targets repeat beyond 256: FK in Python is not what is timed
-    pos, quat = np.zeros((n_fk, 3)), np.zeros((n_fk, 4))
-    for i in range(n_fk):
-        d.qpos[:] = qt[i]
-        mujoco.mj_kinematics(model, d)
-        pos[i] = d.site_xpos[site]
-        mujoco.mju_mat2Quat(quat[i], d.site_xmat[site])
-    idx = np.arange(B) % n_fk
+    qt = model.key_qpos[0] + rng.uniform(-0.3, 0.3, size=(min(B, 256), model.nq))
+    pos, quat = scenarios.reachable_poses(model, qt)
+    idx = np.arange(B) % len(qt)
     return q, pos[idx], quat[idx]
 
 
-def batched_inputs(model, controller, B, dtype=jnp.float32):
-    q, pos, quat = random_states(model, B)
-    params = jax.tree.map(lambda a: jnp.broadcast_to(a, (B,) + a.shape), controller.init_params(dtype))
-    params["reach"] = params["reach"]._replace(
-        position_target=jnp.asarray(pos, dtype), orientation_target=jnp.asarray(quat, dtype)
-    )
-    params["posture"] = params["posture"]._replace(
-        target=jnp.broadcast_to(jnp.asarray(model.key_qpos[0], dtype), (B, model.nq))
-    )
-    data = jax.vmap(controller.make_data)(jnp.asarray(q, dtype))
-    return params, data
-
-
 def qpjax_rows(name, model, controller, batches, grad=False):
+    """``jit(vmap(controller.solve))`` at each batch; with ``grad``, also ``grad`` of the
+    batch's ``Σ q̇²`` w.r.t. params and data (fwd+bwd / fwd)."""
     solve = jax.jit(jax.vmap(controller.solve))
-
-    def scalar(params, data):
-        cmd = jax.vmap(controller.solve)(params, data)
-        return jnp.sum(cmd.joint_velocity**2)
-
-    fwd_bwd = jax.jit(jax.grad(scalar))
+    fwd_bwd = jax.jit(jax.grad(lambda p, d: jnp.sum(jax.vmap(controller.solve)(p, d).joint_velocity ** 2)))
     rows = []
     for B in batches:
         params, data = batched_inputs(model, controller, B)
-        c_s, r_s = time_jax(solve, params, data, repeats=5)
-        status = np.asarray(solve(params, data).status)
-        row = dict(
-            system=name,
-            batch=B,
-            compile_s=c_s,
-            run_s=r_s,
-            solves_per_s=B / r_s,
-            us_per_solve=r_s / B * 1e6,
-            solved_fraction=float(np.mean(status == 0)),
-        )
+        row = throughput_row(name, solve, params, data, batch=B)
         if grad:
             gc_s, g_s = time_jax(fwd_bwd, params, data, repeats=5)
-            row.update(grad_compile_s=gc_s, grad_run_s=g_s, fwd_bwd_over_fwd=g_s / r_s)
+            row.update(grad_compile_s=gc_s, grad_run_s=g_s, fwd_bwd_over_fwd=g_s / row["run_s"])
         rows.append(row)
-        print(row, flush=True)
     return rows
 
 
 def data_only_rows(name, controller, fn, batches):
     """Time ``fn(data)`` batched (no params): MJX kinematics alone, or one physics step."""
     f = jax.jit(jax.vmap(fn))
-    rows = []
-    for B in batches:
-        _, data = batched_inputs(controller.model, controller, B)
-        c_s, r_s = time_jax(f, data, repeats=5)
-        rows.append(
-            dict(system=name, batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s, us_per_solve=r_s / B * 1e6)
-        )
-        print(rows[-1], flush=True)
-    return rows
+    return [throughput_row(name, f, batched_inputs(controller.model, controller, B)[1], batch=B) for B in batches]
 
 
 def ipm_flops(n, m, levels, iterations):
@@ -335,11 +285,11 @@ def seed_loop_row(model, count=200):
     return row
 
 
-def main():
+def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batches", type=int, nargs="+", default=None)
     ap.add_argument("--skip-cpu-peers", action="store_true")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     gpu = jax.devices()[0].platform == "gpu"
     batches = args.batches or ([1, 1024, 16384, 65536] if gpu else [1, 64, 1024, 16384])
     small = [b for b in batches if b <= 1024] if not gpu else batches
@@ -363,18 +313,9 @@ def main():
     rows += data_only_rows("mjx.step", c2, lambda d: mjx.step(c2.mjx_model, d), batches)
     rows += qp_alone_rows(batches)
     flush()
-    from benchmarks.auv_throughput import batch_inputs as auv_inputs
-    from benchmarks.auv_throughput import rov_controller
-
-    _, auv = rov_controller(ITERATIONS)
+    _, auv = scenarios.rov_controller(iterations=ITERATIONS)
     solve = jax.jit(jax.vmap(auv.solve))
-    for B in batches:
-        params, data = auv_inputs(auv, B)
-        c_s, r_s = time_jax(solve, params, data, repeats=5)
-        rows.append(
-            dict(system="AUV-2L", batch=B, compile_s=c_s, run_s=r_s, solves_per_s=B / r_s, us_per_solve=r_s / B * 1e6)
-        )
-        print(rows[-1], flush=True)
+    rows += [throughput_row("AUV-2L", solve, *scenarios.rov_inputs(auv, B), batch=B) for B in batches]
     flush()
     for levels in ("1L", "3L", "2L-torque"):
         _, c = panda_controller(levels)
@@ -397,15 +338,16 @@ def table(rows, env, fl):
         f"Panda velocity controller, dt = {DT} s, float32, {ITERATIONS} IPM iterations a level "
         "(peers float64). µs per solve per environment; fwd+bwd/fwd for the 2-level controller.",
         "",
-        "| system | batch | solves/s | µs/solve | compile s | solved | fwd+bwd / fwd |",
-        "|---|---|---|---|---|---|---|",
+        *markdown_table(
+            rows,
+            THROUGHPUT_COLUMNS
+            + [
+                ("solved", "solved_fraction", ".3f"),
+                ("partial", "partial_fraction", ".3f"),
+                ("fwd+bwd / fwd", "fwd_bwd_over_fwd", ".2f"),
+            ],
+        ),
     ]
-    for r in rows:
-        lines.append(
-            f"| {r['system']} | {r['batch']} | {r['solves_per_s']:.3g} | {r['us_per_solve']:.3g} | "
-            f"{r.get('compile_s', float('nan')):.1f} | {r.get('solved_fraction', float('nan')):.3f} | "
-            f"{r.get('fwd_bwd_over_fwd', float('nan')):.2f} |"
-        )
     if fl is None:
         return "\n".join(lines).replace("nan", "–") + "\n"
     measured = max(r["solves_per_s"] for r in rows if r["system"] == "qpjax-2L" and r["batch"] == fl["batch"])

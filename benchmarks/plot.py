@@ -5,6 +5,7 @@ loop) are drawn as horizontal lines at their per-environment rate.
     python -m benchmarks.plot        # writes results/peers_cpu.png, results/peers_gpu.png
 """
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -58,7 +59,8 @@ def plot(path: Path):
     print(out)
 
 
-def main():
+def main(argv=None):
+    argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter).parse_args(argv)
     found = sorted(RESULTS.glob("peers_*.json"))
     if not found:
         print("no results/peers_*.json: run benchmarks/peers.py first")

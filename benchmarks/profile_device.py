@@ -25,7 +25,7 @@ import tempfile
 import jax
 
 from benchmarks.common import environment, markdown_table, save
-from benchmarks.peers import batched_inputs, panda_controller
+from qpjax.scenarios import panda_controller, panda_inputs
 
 
 def device_events(trace_dir: str):
@@ -49,8 +49,8 @@ def device_events(trace_dir: str):
 
 
 def profile(levels: str, batch: int, calls: int):
-    model, c = panda_controller(levels)
-    params, data = batched_inputs(model, c, batch)
+    _, c = panda_controller(levels)
+    params, data = panda_inputs(c, batch)
     solve = jax.jit(jax.vmap(c.solve))
     jax.block_until_ready(solve(params, data))  # compile outside the trace
     with tempfile.TemporaryDirectory() as d:
@@ -86,12 +86,12 @@ def profile(levels: str, batch: int, calls: int):
     return row
 
 
-def main():
+def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--batch", type=int, default=16384)
     ap.add_argument("--levels", nargs="+", default=["1L", "2L"])
     ap.add_argument("--calls", type=int, default=5)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     env = environment()
     rows = []
     lines = [

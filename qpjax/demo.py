@@ -13,41 +13,11 @@ import time
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 from mujoco import mjx
 
 import qpjax  # noqa: F401  (XLA flags before jax starts)
-from qpjax import constraints, models, rotation, tasks
-
-
-def build_controller(model, iterations=20):
-    ctrl = qpjax.KinematicTreeController(
-        model,
-        dt=float(model.opt.timestep),
-        force_output=True,
-        include_bias_force_in_command=True,
-        options=qpjax.SolverOptions(iterations=iterations),
-    )
-    ctrl.add_task("reach", tasks.BodyPoseTask("tcp"), priority=0)
-    ctrl.add_task("posture", tasks.JointPositionTask(), priority=1, weight=0.1)
-    ctrl.add_constraint("position", constraints.JointPositionConstraint())
-    ctrl.add_constraint("velocity", constraints.JointVelocityConstraint())
-    ctrl.add_constraint("torque", constraints.JointForceConstraint())
-    return ctrl.build()
-
-
-def random_targets(model, batch, rng):
-    """Reachable target poses: the TCP pose at random joint configurations near home."""
-    d = mujoco.MjData(model)
-    tcp = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tcp")
-    pos, quat = np.zeros((batch, 3)), np.zeros((batch, 4))
-    for i in range(batch):
-        d.qpos[:] = model.key_qpos[0] + rng.uniform(-0.35, 0.35, model.nq)
-        mujoco.mj_kinematics(model, d)
-        pos[i] = d.site_xpos[tcp]
-        mujoco.mju_mat2Quat(quat[i], d.site_xmat[tcp])
-    return pos, quat
+from qpjax import models, rotation, scenarios
 
 
 def main(argv=None):
@@ -57,20 +27,15 @@ def main(argv=None):
     ap.add_argument("--iterations", type=int, default=20, help="interior-point iterations per level")
     args = ap.parse_args(argv)
     model = models.panda()
-    controller = build_controller(model, args.iterations)
+    _, controller = scenarios.panda_controller(
+        "2L-torque", dt=float(model.opt.timestep), iterations=args.iterations, model=model
+    )
     mm = controller.mjx_model
     tcp = controller.frames.index(controller.ctx.frames["tcp"])
     steps = int(round(args.seconds / model.opt.timestep))
 
-    pos, quat = random_targets(model, args.batch, np.random.default_rng(0))
-    params = jax.tree.map(lambda a: jnp.broadcast_to(a, (args.batch,) + a.shape), controller.init_params())
-    params["reach"] = params["reach"]._replace(
-        position_target=jnp.asarray(pos, jnp.float32), orientation_target=jnp.asarray(quat, jnp.float32)
-    )
-    params["posture"] = params["posture"]._replace(
-        target=jnp.broadcast_to(jnp.asarray(model.key_qpos[0], jnp.float32), (args.batch, model.nq))
-    )
-    data = jax.vmap(lambda _: controller.make_data(model.key_qpos[0]))(jnp.arange(args.batch))
+    # reachable targets: the TCP pose at random configurations near home; every arm starts at home
+    params, data = scenarios.panda_inputs(controller, args.batch, spread=0.35, start_at_home=True)
 
     def one_arm(d, p):
         cmd = controller.solve(p, d)

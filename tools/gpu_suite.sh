@@ -5,7 +5,7 @@
 # what it measured):
 #
 #   tools/gpu_suite.sh profile    # kernel profile of the 1- and 2-level Panda controllers at 16384
-#   tools/gpu_suite.sh bench      # hierarchy, peers (qpjax, MJX step, qpax), controller and AUV throughput
+#   tools/gpu_suite.sh bench      # hierarchy, peers (qpjax 1-3 levels, torque, AUV, MJX step, qpax)
 #   tools/gpu_suite.sh minkwarp   # mink-warp beside qpjax (needs warp-lang, mujoco-warp, mink-warp importable)
 #   tools/gpu_suite.sh ppo        # PPO, layer vs raw actions, arm and AUV (full config, time-limited)
 #
@@ -33,21 +33,19 @@ python3 -c "import qpjax.envs" 2>/dev/null || ln -sfn ../envs qpjax/envs
 batches="1 1024 16384 65536"
 case "$1" in
   bench)
-    run 70 python3 -m benchmarks.hierarchy_throughput --skip-peer --batches $batches
-    run "${PEERS_LIMIT:-330}" python3 -m benchmarks.peers
-    [ -n "${WITH_THROUGHPUT:-}" ] && run 50 python3 -m benchmarks.controller_throughput --batches $batches
-    [ -n "${WITH_THROUGHPUT:-}" ] && run 40 python3 -m benchmarks.auv_throughput --batches $batches
+    run 70 python3 -m benchmarks hierarchy --skip-peer --batches $batches
+    run "${PEERS_LIMIT:-330}" python3 -m benchmarks peers
     ;;
   profile)
-    run "${PROFILE_LIMIT:-150}" python3 -m benchmarks.profile_device --batch 16384 --levels 1L 2L
+    run "${PROFILE_LIMIT:-150}" python3 -m benchmarks profile --batch 16384 --levels 1L 2L
     ;;
   minkwarp)
-    run "${MINKWARP_LIMIT:-150}" python3 -m benchmarks.mink_warp_peer
+    run "${MINKWARP_LIMIT:-150}" python3 -m benchmarks mink-warp
     ;;
   ppo)
     for spec in ${PPO_RUNS:-arm:arm-twist:150 arm:arm-raw:150 auv:auv-twist:110 auv:auv-raw:110}; do  # name:variant:limit_s
       IFS=: read -r name variant limit <<< "$spec"
-      run "$limit" python3 -m benchmarks.train_ppo --variants "$variant" --name "$name" --config full \
+      run "$limit" python3 -m benchmarks ppo --variants "$variant" --name "$name" --config full \
         --seeds ${PPO_SEEDS:-0} ${PPO_TIMESTEPS:+--timesteps $PPO_TIMESTEPS}
     done
     ;;
