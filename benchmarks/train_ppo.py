@@ -47,6 +47,9 @@ VARIANTS = {
     # ... at 20 Hz (each action held 50 ms; default 100 Hz)
     "arm3-raw-20hz": ("ArmReach", {"robot": "arm3", "control_dt": 0.05}),
     "arm3-twist-20hz": ("ArmReachTwist", {"robot": "arm3", "control_dt": 0.05}),
+    # ... with the near-target reward bonus (ArmReach's precision_bonus)
+    "arm3-raw-bonus": ("ArmReach", {"robot": "arm3", "precision_bonus": 1.0}),
+    "arm3-twist-bonus": ("ArmReachTwist", {"robot": "arm3", "precision_bonus": 1.0}),
     # reverse mode through the physics (no MJX constraint solver): for benchmarks.train_apg
     "arm3-twist-diff": ("ArmReachTwist", {"robot": "arm3", "differentiable": True}),
 }
@@ -54,6 +57,7 @@ VARIANTS = {
 EPISODE_SECONDS = {
     "tiny": {"arm": 0.2, "arm3": 0.2, "auv": 0.2},
     "small": {"arm": 2.0, "arm3": 2.0, "auv": 5.0},
+    "small-sgd": {"arm": 2.0, "arm3": 2.0, "auv": 5.0},
     "full": {"arm": 2.0, "arm3": 2.0, "auv": 5.0},
 }
 

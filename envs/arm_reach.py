@@ -20,7 +20,10 @@ Pure JAX core in brax / MuJoCo Playground form: ``reset(rng) -> State``,
   first two columns (6)], position error ``p* − p`` (3), [orientation error
   ``log(R* Rᵀ)`` (3)], the remaining episode fraction (1), all in the world frame.
 * **Reward** per step: ``−‖e_p‖ − 0.2 ‖e_r‖ − 0.001 ‖τ/τ_max‖² + 1[success]``, with
-  ``e_p`` in metres and ``e_r`` in radians (no ``e_r`` term for a position reach).
+  ``e_p`` in metres and ``e_r`` in radians (no ``e_r`` term for a position reach);
+  with ``precision_bonus = w > 0`` also ``+ w (1 − tanh(‖e_p‖ / 2 cm))``, a bonus
+  whose slope is largest within a few centimetres of the target, where the linear
+  term's is small beside the noise of the return.
 * **Success**: ``‖e_p‖ < 1 cm`` and (pose reach) ``‖e_r‖ < 0.1 rad``. ``metrics["success"]``
   is the success at the episode's last step (0 before it), so brax's episode sum
   of it is the success rate; ``metrics["success_now"]`` is the running one.
@@ -42,6 +45,7 @@ from qpjax.errors import ConfigurationError
 
 SUCCESS_POSITION = 0.01  # m
 SUCCESS_ORIENTATION = 0.1  # rad
+PRECISION_SCALE = 0.02  # m, of the precision bonus
 # robot -> (shipped model, tool site, whether the target includes an orientation)
 ROBOTS = {"panda": ("panda", "tcp", True), "arm3": ("arm3", "tip", False)}
 
@@ -57,6 +61,7 @@ class ArmReach(TaskEnv):
         differentiable: physics without MJX's constraint solver (the joint limits'
             only user), so that reverse mode (``qpjax.envs.apg``) differentiates the
             step; the joint limits are then the QP layer's alone.
+        precision_bonus: weight of the near-target reward term (module docstring).
     """
 
     def __init__(
@@ -66,6 +71,7 @@ class ArmReach(TaskEnv):
         episode_seconds: float = 3.0,
         target_range: float = 0.5,
         differentiable: bool = False,
+        precision_bonus: float = 0.0,
     ):
         if robot not in ROBOTS:
             raise ConfigurationError(f"robot must be one of {sorted(ROBOTS)}, got {robot!r}")
@@ -82,6 +88,7 @@ class ArmReach(TaskEnv):
         self.n_substeps, self.episode_steps = control_steps(self.model, control_dt, episode_seconds)
         self.control_dt = float(control_dt)
         self.target_range = float(target_range)
+        self.precision_bonus = float(precision_bonus)
         self.site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, self.site_name)
         self.q_home = jnp.asarray(self.model.key_qpos[0])
         self.q_low = jnp.asarray(self.model.jnt_range[:, 0])
@@ -130,6 +137,8 @@ class ArmReach(TaskEnv):
         ep, er = jnp.linalg.norm(e_p), jnp.linalg.norm(e_r)
         success = ((ep < SUCCESS_POSITION) & (er < SUCCESS_ORIENTATION)).astype(ep.dtype)
         reward = -ep - 0.2 * er - 1e-3 * jnp.sum((torque / self.torque_max) ** 2) + success
+        if self.precision_bonus:
+            reward = reward + self.precision_bonus * (1.0 - jnp.tanh(ep / PRECISION_SCALE))
         return finish_step(state, data, info, obs, reward, ep, er, success, self.episode_steps)
 
     def errors(self, data: mjx.Data, info: dict):

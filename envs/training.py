@@ -41,6 +41,17 @@ CONFIGS = {
         num_evals=11,
         num_eval_envs=64,
     ),
+    # the small budget with 4x the gradient steps per env step (8 epochs of 8 minibatches)
+    "small-sgd": dict(
+        num_timesteps=300_000,
+        num_envs=64,
+        batch_size=32,
+        num_minibatches=8,
+        unroll_length=10,
+        num_updates_per_batch=8,
+        num_evals=11,
+        num_eval_envs=64,
+    ),
     "full": dict(
         num_timesteps=10_000_000,
         num_envs=2048,

@@ -163,6 +163,29 @@ def test_arm3_position_reach_through_the_layer():
     np.testing.assert_allclose(obs[9:12], np.asarray(s.info["target_position"]) - d.site_xpos[core.env.site], atol=1e-5)
 
 
+def test_arm3_reward_with_precision_bonus_is_c_mujocos_error():
+    """ArmReach("arm3", precision_bonus=w): after one step of raw torques the reward is
+    ``−‖e‖ − 0.001 ‖τ/τ_max‖² + 1[‖e‖ < 1 cm] + w (1 − tanh(‖e‖ / 2 cm))`` with ``e``
+    from C MuJoCo's ``mj_step`` of the same torques."""
+    from qpjax.envs.arm_reach import ArmReach
+
+    env = ArmReach("arm3", episode_seconds=0.2, precision_bonus=0.7)
+    s = jax.jit(env.reset)(jax.random.PRNGKey(3))
+    a = jnp.array([0.3, -0.2, 0.1], jnp.float32)
+    s1 = jax.jit(env.step)(s, a)
+    m = env.model
+    d = mjx.get_data(m, s.pipeline_state)
+    tau = np.asarray(a) * m.actuator_ctrlrange[:, 1]
+    d.ctrl[:] = tau
+    for _ in range(env.n_substeps):
+        mujoco.mj_step(m, d)
+    # the site position of the last mj_step's own kinematics (at its start), as MJX's step leaves it
+    e = np.linalg.norm(np.asarray(s.info["target_position"]) - d.site_xpos[env.site])
+    expected = -e - 1e-3 * np.sum((tau / m.actuator_ctrlrange[:, 1]) ** 2) + (e < 0.01) + 0.7 * (1 - np.tanh(e / 0.02))
+    np.testing.assert_allclose(float(s1.reward), expected, rtol=1e-4, atol=1e-5)
+    assert e > 0.02  # the bonus is not saturated here: its slope is what this checks
+
+
 def test_action_wrapper_equals_task_space_env():
     """The Gymnasium ActionWrapper over the raw-thrust env steps exactly as the
     registered task-space env does."""
