@@ -33,8 +33,11 @@ def test_every_suite_answers_help():
     assert out.stdout.split() == [w for name in SUITES for w in ("ok", name)]
 
 
-def test_unknown_suite_and_form_are_named():
-    out = subprocess.run([sys.executable, "-m", "benchmarks", "nope"], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 2 and "unknown suite 'nope'" in out.stderr and "peers" in out.stderr
+def test_unknown_suite_and_form_are_named(capsys):
+    from benchmarks.__main__ import main
+
+    assert main(["nope"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown suite 'nope'" in err and "peers" in err
     with pytest.raises(ConfigurationError, match="2L-torque"):
         scenarios.panda_controller("4L")

@@ -163,6 +163,7 @@ def test_arm3_position_reach_through_the_layer():
     np.testing.assert_allclose(obs[9:12], np.asarray(s.info["target_position"]) - d.site_xpos[core.env.site], atol=1e-5)
 
 
+@pytest.mark.slow
 def test_arm3_reward_with_precision_bonus_is_c_mujocos_error():
     """ArmReach("arm3", precision_bonus=w): after one step of raw torques the reward is
     ``−‖e‖ − 0.001 ‖τ/τ_max‖² + 1[‖e‖ < 1 cm] + w (1 − tanh(‖e‖ / 2 cm))`` with ``e``
