@@ -95,7 +95,6 @@ class _BodyTask(Task):
         self._body = ctx.frame(self.frame)
         self._root = ctx.frame(self.root)
         self._ref = ctx.frame(self.reference)
-        self._ctx = ctx
 
     def jacobian(self, state: State):
         return body_jacobian(state, self._body, self._root, self._ref)
