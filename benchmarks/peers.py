@@ -68,18 +68,13 @@ def batched_inputs(model, controller, B, dtype=jnp.float32):
 
 
 def random_states(model, B, seed=0):
-    """Joint configurations near home and reachable TCP targets (C MuJoCo FK), for the CPU peers."""
-    rng = np.random.default_rng(seed)
-    q = model.key_qpos[0] + rng.uniform(-0.3, 0.3, size=(B, model.nq))
-    qt = model.key_qpos[0] + rng.uniform(-0.3, 0.3, size=(min(B, 256), model.nq))
-    pos, quat = scenarios.reachable_poses(model, qt)
-    idx = np.arange(B) % len(qt)
-    return q, pos[idx], quat[idx]
+    """``scenarios.panda_states`` (the same states and targets as :func:`batched_inputs`), for the CPU peers."""
+    return scenarios.panda_states(model, B, seed=seed)
 
 
 def qpjax_rows(name, model, controller, batches, grad=False):
     """``jit(vmap(controller.solve))`` at each batch; with ``grad``, also ``grad`` of the
-    batch's ``Σ q̇²`` w.r.t. params and data (fwd+bwd / fwd)."""
+    batch's ``Σ q̇²`` w.r.t. the params (fwd+bwd / fwd)."""
     solve = jax.jit(jax.vmap(controller.solve))
     fwd_bwd = jax.jit(jax.grad(lambda p, d: jnp.sum(jax.vmap(controller.solve)(p, d).joint_velocity ** 2)))
     rows = []

@@ -11,9 +11,10 @@ demo, the benchmarks and the docs share, each defined once.
   - ``"2L-torque"``: ``"2L"`` with joint-force variables, dynamics consistency and
     torque limits (the command carries ``joint_velocity`` and ``joint_force``).
 
-* :func:`panda_inputs`: ``(params, data)`` for a batch: joint configurations near the
+* :func:`panda_states`, :func:`panda_inputs`: a batch of joint configurations near the
   home keyframe and reachable TCP targets (the TCP pose at other configurations near
-  home, by C MuJoCo's forward kinematics), the posture target at home.
+  home, by C MuJoCo's forward kinematics); as arrays, or as ``(params, data)`` with
+  the posture target at home.
 * :func:`rov_controller`, :func:`rov_inputs`: the 8-thruster ROV's allocation,
   attitude (depth, roll, pitch, level 0) over body velocity (level 1), thrust limits.
 """
@@ -82,6 +83,21 @@ def reachable_poses(model: mujoco.MjModel, configurations: np.ndarray, site: str
     return pos, quat
 
 
+def panda_states(model: mujoco.MjModel, batch: int, *, seed: int = 0, spread: float = 0.3, distinct_targets: int = 256):
+    """``(q (B, nq), target positions (B, 3), target quaternions (B, 4))``: joint
+    configurations ``home + U(−spread, spread)`` per joint and, for each, the TCP pose
+    at another such configuration (:func:`reachable_poses`). Beyond
+    ``distinct_targets`` the targets repeat (forward kinematics in Python is not what
+    a benchmark times)."""
+    home = model.key_qpos[0]
+    rng = np.random.default_rng(seed)
+    q = home + rng.uniform(-spread, spread, size=(batch, model.nq))
+    qt = home + rng.uniform(-spread, spread, size=(min(batch, distinct_targets), model.nq))
+    pos, quat = reachable_poses(model, qt)
+    idx = np.arange(batch) % len(qt)
+    return q, pos[idx], quat[idx]
+
+
 def panda_inputs(
     controller: BuiltKinematicTreeController,
     batch: int,
@@ -92,25 +108,17 @@ def panda_inputs(
     dtype=jnp.float32,
     distinct_targets: int = 256,
 ):
-    """``(params, data)`` with a leading batch axis for a :func:`panda_controller`.
-
-    Configurations are ``home + U(−spread, spread)`` per joint (``home`` itself with
-    ``start_at_home``); the TCP target of each is the TCP pose at another such
-    configuration. Beyond ``distinct_targets`` the targets repeat (forward
-    kinematics in Python is not what a benchmark times).
-    """
+    """``(params, data)`` with a leading batch axis for a :func:`panda_controller`:
+    the states and targets of :func:`panda_states` (every arm at ``home`` with
+    ``start_at_home``), the posture target at ``home``."""
     model = controller.model
     home = model.key_qpos[0]
-    rng = np.random.default_rng(seed)
-    q = home + rng.uniform(-spread, spread, size=(batch, model.nq))
-    qt = home + rng.uniform(-spread, spread, size=(min(batch, distinct_targets), model.nq))
-    pos, quat = reachable_poses(model, qt)
-    idx = np.arange(batch) % len(qt)
+    q, pos, quat = panda_states(model, batch, seed=seed, spread=spread, distinct_targets=distinct_targets)
     if start_at_home:
         q = np.broadcast_to(home, (batch, model.nq))
     params = jax.tree.map(lambda a: jnp.broadcast_to(a, (batch,) + a.shape), controller.init_params(dtype))
     params["reach"] = params["reach"]._replace(
-        position_target=jnp.asarray(pos[idx], dtype), orientation_target=jnp.asarray(quat[idx], dtype)
+        position_target=jnp.asarray(pos, dtype), orientation_target=jnp.asarray(quat, dtype)
     )
     params["posture"] = params["posture"]._replace(target=jnp.broadcast_to(jnp.asarray(home, dtype), (batch, model.nq)))
     data = jax.vmap(controller.make_data)(jnp.asarray(q, dtype))
