@@ -9,8 +9,8 @@ controlled joints, everything the tasks and constraints need:
 
 * frame poses ``pos (F, 3)``, ``rot (F, 3, 3)`` in the world;
 * frame Jacobians ``jac (F, 6, nc)``: the world-frame twist ``[v; ω]`` of the
-  frame's origin, per controlled joint velocity (``mjx.jac`` returns ``(nv, 3)``,
-  the transpose of C's ``mj_jac``);
+  frame's origin, per controlled joint velocity (:func:`frame_jacobian`: C's
+  ``mj_jac`` restricted to the controlled joints);
 * ``M (nc, nc)``: the controlled-joint block of the joint-space inertia matrix
   (armature included), ``bias (nc,)``: ``qfrc_bias`` (gravity, Coriolis,
   centrifugal) of the controlled joints;
@@ -192,6 +192,36 @@ def _stages(m: mjx.Model, d: mjx.Data) -> mjx.Data:
     return mjx.rne(m, d)
 
 
+def ancestor_dofs(m: mjx.Model | mujoco.MjModel, body: int) -> np.ndarray:
+    """``(nv,) bool``: the dofs whose motion moves ``body`` (the dofs of its
+    ancestors, itself included). Static: read from the model's tree."""
+    chain = [body]
+    while chain[-1] != 0:
+        chain.append(int(m.body_parentid[chain[-1]]))
+    return np.isin(np.asarray(m.dof_bodyid), chain)
+
+
+def frame_jacobian(m: mjx.Model, d: mjx.Data, point: jax.Array, body: int, dofs: np.ndarray) -> jax.Array:
+    """``(6, len(dofs))`` world-frame Jacobian ``[J_v; J_ω]`` of ``point`` (world
+    coordinates) attached to ``body``, columns of ``dofs``: what ``mjx.jac``
+    computes, from the motion axes ``cdof`` of ``com_pos`` and the offset to the
+    root subtree's COM,
+
+        J_ω = cdof_ω,   J_v = cdof_v + cdof_ω × (point − c_root)
+
+    with the dofs that do not move ``body`` zeroed by a mask built from the
+    model's tree (:func:`ancestor_dofs`) instead of a traced scan over the
+    bodies: a few vector operations per frame, where ``mjx.jac``'s
+    ``scan.body_tree`` traced and compiled once per frame
+    (``benchmarks/compile_times.py``)."""
+    mask = ancestor_dofs(m, body)[dofs]
+    cdof = d.cdof[dofs]  # (nc, 6): [ω; v] per dof
+    offset = point - d.subtree_com[int(m.body_rootid[body])]
+    jacp = cdof[:, 3:] + jnp.cross(cdof[:, :3], offset)
+    J = jnp.concatenate([jacp.T, cdof[:, :3].T], axis=0)
+    return J * jnp.asarray(mask, J.dtype)[None, :]
+
+
 def compute(
     m: mjx.Model,
     d: mjx.Data,
@@ -213,8 +243,7 @@ def compute(
                 p, R = d.xpos[f.id], d.xmat[f.id].reshape(3, 3)
             else:
                 p, R = d.site_xpos[f.id], d.site_xmat[f.id].reshape(3, 3)
-            jacp, jacr = mjx.jac(m, d, p, f.body)  # (nv, 3) each
-            J = jnp.concatenate([jacp.T, jacr.T], axis=0)[:, dofs]
+            J = frame_jacobian(m, d, p, f.body, dofs)
         pos.append(p)
         rot.append(R)
         jac.append(J)

@@ -28,3 +28,36 @@ def test_seeded_fuzz_never_claims_a_wrong_answer(dtype):
     assert has_nan.sum() >= 3
     assert np.all(st[has_nan] != qpjax.Status.SOLUTION_FOUND)
     assert np.mean(st[~has_nan] == qpjax.Status.SOLUTION_FOUND) > 0.5
+
+
+# Reported SOLUTION_FOUND with a level cost far above the float64 reference's, in
+# a 100 k fuzz run before the duality-gap test of a level's status:
+# (structure, seed, index, dtype); the class is cost_scale, row_scale or plain.
+RECORDED_FALSE_CLAIMS = [
+    (0, 0, 1194, np.float32),  # cost 1.36 vs 1.5e-22
+    (1, 1000, 694, np.float32),  # cost 0.0997 vs 5.5e-15
+    (2, 2000, 324, np.float32),  # rows ×1e-3…1e3: cost 0.0461 vs 9.4e-18
+    (2, 2000, 398, np.float32),  # cost 0.00781 vs 0.00143
+    (4, 4000, 773, np.float32),  # 4 levels: cost 11.31 vs 11.26
+    (1, 1000, 149, np.float64),  # level 1: 3.5e-5 above the exact reference, within 1e-5 given level 0
+]
+
+
+def _replay(structure, seed, index, batch=512):
+    """The problem ``benchmarks/fuzz.py`` drew at ``index`` of ``structure`` (same generator, same batches)."""
+    rng = np.random.default_rng(seed)
+    drawn = []
+    while len(drawn) <= index:
+        classes = rng.choice(CLASSES, size=batch)
+        drawn += [draw(STRUCTURES[structure], c, rng) for c in classes]
+    return drawn[index]
+
+
+@pytest.mark.slow
+def test_recorded_false_claims_are_no_longer_claimed():
+    solve = {dt: jax.jit(lambda lv, gi, ge: qpjax.solve_hierarchy(lv, gi, ge)) for dt in (np.float32, np.float64)}
+    for structure, seed, index, dtype in RECORDED_FALSE_CLAIMS:
+        problem = _replay(structure, seed, index)
+        sol = solve[dtype](*terms(problem, dtype))
+        fails, _ = check((problem, dtype, np.asarray(sol.x), sol.num_levels_solved, np.asarray(sol.level_x)))
+        assert not fails, (structure, index, fails)

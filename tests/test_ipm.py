@@ -33,14 +33,14 @@ def random_qps(seed=0, n=N, p=P, batch=B):
     return Q, q, G, h
 
 
-def clarabel_x(Q, q, G, h):
+def clarabel_x(Q, q, G, h, duals=False):
     st = clarabel.DefaultSettings()
     st.verbose = False
     st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = 1e-12
     sol = clarabel.DefaultSolver(
         sp.csc_matrix(np.triu(Q)), q, sp.csc_matrix(G), h, [clarabel.NonnegativeConeT(len(h))], st
     ).solve()
-    return np.asarray(sol.x)
+    return (np.asarray(sol.x), np.asarray(sol.z)) if duals else np.asarray(sol.x)
 
 
 @pytest.mark.parametrize("n", [N, 14])  # scalar-unrolled and column forms (ipm.SCALAR_UNROLL_MAX_N)
@@ -171,3 +171,31 @@ def test_small_linear_algebra_matches_numpy(n):
     np.testing.assert_allclose(L, np.linalg.cholesky(H), rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(x, np.linalg.solve(H, b), rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(y, scipy.linalg.solve_triangular(R, b), rtol=1e-10, atol=1e-12)
+
+
+def test_duality_gap_bounds_the_cost_error_against_clarabel():
+    """``qp.duality_gap`` at a feasible point is at least its cost above
+    Clarabel's optimum for any dual, equal to it at Clarabel's dual (where
+    ``g(z*) = f*``), and at the interior point's solution at the dtype's noise."""
+    from qpjax.solver.qp import QPSolution, duality_gap
+
+    Q, q, G, h = random_qps(4)
+    rng = np.random.default_rng(4)
+    f = lambda i, x: 0.5 * x @ Q[i] @ x + q[i] @ x
+    gap = jax.jit(lambda Q, q, G, h, x, s, z: duality_gap(Q, q, G, h, QPSolution(x, s, z, jnp.zeros(0))))
+    for i in range(B):
+        x_ref, z_ref = clarabel_x(Q[i], q[i], G[i], h[i], duals=True)
+        f_ref = f(i, x_ref)
+        for scale in (1e-3, 1e-1):  # feasible points near the optimum: shrunk towards 0 (strictly feasible)
+            x = (1 - scale) * x_ref
+            assert np.all(G[i] @ x <= h[i])
+            error = f(i, x) - f_ref
+            assert error > 0
+            s = h[i] - G[i] @ x
+            for z in (rng.uniform(0.0, 2.0, size=P), z_ref * rng.uniform(0.5, 1.5, size=P)):
+                assert float(gap(Q[i], q[i], G[i], h[i], x, s, z)) >= error - 1e-10
+            np.testing.assert_allclose(float(gap(Q[i], q[i], G[i], h[i], x, s, z_ref)), error, rtol=1e-6, atol=1e-10)
+        st = ipm.solve(*(jnp.asarray(a[i]) for a in (Q, q, G, h)), 25)
+        at_solution = float(gap(Q[i], q[i], G[i], h[i], st.x, st.s, st.z))
+        assert -1e-12 <= at_solution < 1e-8 * (1 + abs(f_ref))
+        assert at_solution >= f(i, np.asarray(st.x)) - f_ref - 1e-10

@@ -110,3 +110,60 @@ def test_unknown_names_list_valid_ones():
         kinematics.frame(m, "nope")
     with pytest.raises(ValueError, match="valid joints: yaw, shoulder, elbow"):
         kinematics.joint_dofs(m, ["yaw", "knee"])
+
+
+BRANCHED = """
+<mujoco>
+  <worldbody>
+    <body name="base" pos="0 0 1">
+      <freejoint/>
+      <geom type="box" size=".2 .1 .05" mass="4"/>
+      <body name="l1" pos=".2 0 0">
+        <joint name="l1" axis="0 1 0"/>
+        <geom type="capsule" fromto="0 0 0 .3 0 0" size=".03"/>
+        <body name="l2" pos=".3 0 0">
+          <joint name="l2" axis="0 0 1"/>
+          <geom type="capsule" fromto="0 0 0 .25 0 0" size=".03"/>
+          <site name="left" pos=".25 0 0"/>
+        </body>
+      </body>
+      <body name="r1" pos="-.2 0 0">
+        <joint name="r1" type="slide" axis="1 0 0"/>
+        <geom type="capsule" fromto="0 0 0 -.3 0 0" size=".03"/>
+        <body name="r2" pos="-.3 0 0" euler="0 30 0">
+          <joint name="r2" axis="1 1 0"/>
+          <geom type="capsule" fromto="0 0 0 -.25 0 0" size=".03"/>
+          <site name="right" pos="-.25 .05 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_branched_tree_jacobians_match_mujoco_c():
+    """A floating base with two branches (hinges and a slide): each frame's
+    Jacobian is C's ``mj_jac`` on every dof (the other branch's columns zero),
+    and on a subset of controlled joints its columns."""
+    m = mujoco.MjModel.from_xml_string(BRANCHED)
+    frames = tuple(kinematics.frame(m, f) for f in ("left", "right", "l1", "base"))
+    mm = mjx.put_model(m)
+    rng = np.random.default_rng(3)
+    qpos = m.qpos0.copy()
+    qpos[:3] += rng.normal(size=3)
+    quat = rng.normal(size=4)
+    qpos[3:7] = quat / np.linalg.norm(quat)
+    qpos[7:] = rng.normal(size=m.nq - 7)
+    for joints in (None, ["l2", "r1"]):
+        dofs, qpos_idx = kinematics.joint_dofs(m, joints)
+        kin = jax.jit(
+            lambda q: kinematics.compute(
+                mm, mjx.make_data(mm).replace(qpos=q), frames, tuple(dofs), tuple(qpos_idx), need_dynamics=False
+            )
+        )(qpos)
+        ref, _, _ = _c_reference(m, qpos, np.zeros(m.nv), frames)
+        for i, (_, _, J) in enumerate(ref):
+            np.testing.assert_allclose(kin.jac[i], J[:, dofs], atol=1e-9, err_msg=f"frame {i}, joints {joints}")
+    left = kinematics.ancestor_dofs(m, frames[0].body)
+    assert left.tolist() == [True] * 6 + [True, True, False, False]

@@ -35,7 +35,7 @@ from qpjax.errors import ConfigurationError, ShapeError
 from qpjax.solver import nullspace
 from qpjax.solver.linalg import full_precision
 from qpjax.solver.options import SolverOptions
-from qpjax.solver.qp import kkt_residual, row_violation, solve_qp
+from qpjax.solver.qp import duality_gap, kkt_residual, row_violation, solve_qp
 from qpjax.solver.status import Status
 from qpjax.solver.terms import Equality, Inequality, LeastSquares, Linear
 
@@ -49,9 +49,12 @@ class HierarchySolution(NamedTuple):
         num_levels_solved: ``int32``, consecutive levels solved from the top.
         level_solved: ``(L,) bool``, each level on its own (a level below a failed
             one is computed from the last good solution).
-        converged: ``(L,) bool``, each level's KKT residual below the status tolerance.
+        converged: ``(L,) bool``, each level's KKT residual below the status
+            tolerance and its cost gap below the cost tolerance.
         residual: ``(L,)`` each level's relative KKT residual.
         level_x: ``(L, n)`` each level's solution (zeros where not finite).
+        gap: ``(L,)`` each level's relative duality gap: how far its cost may be
+            above the optimum given the levels above, over ``1 + cost``.
     """
 
     x: jax.Array
@@ -61,6 +64,7 @@ class HierarchySolution(NamedTuple):
     converged: jax.Array
     residual: jax.Array
     level_x: jax.Array
+    gap: jax.Array
 
 
 class _Level(NamedTuple):
@@ -168,7 +172,7 @@ def _normalize_cost(Q, q):
     NaN without it.)"""
     sigma = jax.lax.stop_gradient(jnp.maximum(jnp.max(jnp.abs(jnp.diagonal(Q))), jnp.max(jnp.abs(q))))
     sigma = jnp.where(jnp.isfinite(sigma) & (sigma > 0), sigma, 1.0)
-    return Q / sigma, q / sigma
+    return Q / sigma, q / sigma, sigma
 
 
 def _cost_matrices(lv: _Level, n, dtype):
@@ -188,6 +192,42 @@ def _cost_matrices(lv: _Level, n, dtype):
     return H, g, valid
 
 
+# relative rounding of a task residual A x − b in the working dtype, in eps
+COST_ROUNDING_EPS = 100
+
+
+def _level_cost(lv: _Level, x):
+    """``(cost, rounding)``: the level's cost ``Σ ‖A x − b‖²_W + cᵀx`` at ``x``
+    in the terms' units, and how much of it the working dtype cannot resolve:
+    ``Σ w (2|r| e + e²)`` with ``e = COST_ROUNDING_EPS · eps · (|b| + |A||x|)``
+    the rounding of each residual ``r = A x − b``."""
+    c = jnp.zeros((), x.dtype)
+    rounding = jnp.zeros((), x.dtype)
+    unit = COST_ROUNDING_EPS * jnp.finfo(x.dtype).eps
+    for t in lv.costs:
+        r = t.A @ x - t.b
+        w = jnp.maximum(jnp.broadcast_to(t.weight, r.shape), 0.0)
+        e = unit * (jnp.abs(t.b) + jnp.abs(t.A) @ jnp.abs(x))
+        c = c + jnp.sum(w * r**2)
+        rounding = rounding + jnp.sum(w * (2.0 * jnp.abs(r) * e + e * e))
+    for t in lv.linear:
+        c = c + t.c @ x
+        rounding = rounding + unit * (jnp.abs(t.c) @ jnp.abs(x))
+    return c, rounding
+
+
+def _relative_gap(opts: SolverOptions, lv, Q, q, G, h, sol, sigma, x):
+    """How far the level's cost may be above its optimum, relative to
+    ``1 + |cost|``: the duality gap of the level QP
+    (:func:`qpjax.solver.qp.duality_gap`, the proximal ``ρ``'s pull included),
+    scaled back by the cost normalization ``σ``, less the cost's rounding in the
+    working dtype (:func:`_level_cost`; no dtype can prove a cost below it)."""
+    gap = duality_gap(Q, q, G, h, sol, opts.proximal)
+    cost, rounding = _level_cost(lv, x)
+    excess = jnp.maximum(jnp.abs(sigma * gap) - rounding, 0.0)
+    return jax.lax.stop_gradient(excess / (1.0 + jnp.abs(cost)))
+
+
 def _solve_level_nullspace(opts: SolverOptions, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype):
     """Level QP in the step ``x = x_b + P z``, ``P`` the projector onto ``null(F)``.
 
@@ -202,8 +242,9 @@ def _solve_level_nullspace(opts: SolverOptions, lv, frozen, glob_ineq, glob_eq, 
     dropped from the QP, where it would be a row without an interior; the
     answer is checked against every row in ``x`` afterwards.
 
-    Returns ``(x, residual, valid, z, s)``, ``z, s (p,)`` the QP's duals and
-    slacks of the inequality rows (global rows first)."""
+    Returns ``(x, residual, gap, valid, z, s)``: ``gap`` from
+    :func:`_relative_gap`, ``z, s (p,)`` the QP's duals and slacks of the
+    inequality rows (global rows first)."""
     H, g, valid = _cost_matrices(lv, n, dtype)
     F = _stack([e.C for e in glob_eq] + list(frozen) + [e.C for e in lv.equalities], n, dtype)
     rhs = _cat(
@@ -232,7 +273,7 @@ def _solve_level_nullspace(opts: SolverOptions, lv, frozen, glob_ineq, glob_eq, 
         G_map = P
     q = H @ x_base + g
     q = q if G_map is None else P @ q
-    Q, q = _normalize_cost(Q, q)
+    Q, q, sigma = _normalize_cost(Q, q)
     ineq = list(glob_ineq) + list(lv.inequalities)
     G_x = _stack([t.G for t in ineq], n, dtype)
     h_x = _cat([t.h for t in ineq], dtype)
@@ -262,7 +303,8 @@ def _solve_level_nullspace(opts: SolverOptions, lv, frozen, glob_ineq, glob_eq, 
     x = x_base + (sol.x if G_map is None else P @ sol.x)
     residual = jnp.maximum(kkt_residual(Q, q, G, h, C, d, sol), eq_res)
     residual = jnp.maximum(residual, row_violation(G_x, h_x, x))
-    return x, residual, valid, sol.z, sol.s
+    gap = _relative_gap(opts, lv, Q, q, G, h, sol, sigma, x)
+    return x, residual, gap, valid, sol.z, sol.s
 
 
 def _solve_level_band(opts: SolverOptions, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype):
@@ -277,7 +319,7 @@ def _solve_level_band(opts: SolverOptions, lv, frozen, glob_ineq, glob_eq, x_pre
     eq = list(glob_eq) + list(lv.equalities)
     C = _stack([e.C for e in eq], n, dtype)
     d = _cat([e.d for e in eq], dtype)
-    Q, g = _normalize_cost(Q, g)
+    Q, g, sigma = _normalize_cost(Q, g)
     sol = solve_qp(
         Q,
         g,
@@ -293,7 +335,8 @@ def _solve_level_band(opts: SolverOptions, lv, frozen, glob_ineq, glob_eq, x_pre
         rank_tolerance=opts.rank_tolerance,
     )
     residual = kkt_residual(Q, g, G, h, C, d, sol)
-    return sol.x, residual, valid, sol.z, sol.s
+    gap = _relative_gap(opts, lv, Q, g, G, h, sol, sigma, sol.x) if C.shape[0] == 0 else jnp.zeros((), dtype)
+    return sol.x, residual, gap, valid, sol.z, sol.s
 
 
 def _normalize_rows(terms):
@@ -315,6 +358,21 @@ def _drop_open_rows(terms):
         free = jnp.isposinf(t.h)
         out.append(Inequality(jnp.where(free[:, None], 0.0, t.G), jnp.where(free, 1.0, t.h)))
     return tuple(out)
+
+
+def _given_rows_violation(terms, x):
+    """Largest relative violation at ``x`` of the constraint rows as the user gave
+    them (before row scaling), ``Inequality`` rows by
+    :func:`qpjax.solver.qp.row_violation`, ``Equality`` rows as two-sided: the
+    solver works on rows scaled to unit max-norm, whose relative measure is
+    looser for rows of norm below 1."""
+    v = jnp.zeros((), x.dtype)
+    for t in terms:
+        if isinstance(t, Inequality):
+            v = jnp.maximum(v, row_violation(t.G, t.h, x))
+        else:
+            v = jnp.maximum(v, row_violation(jnp.concatenate([t.C, -t.C]), jnp.concatenate([t.d, -t.d]), x))
+    return v
 
 
 def _cleaned_terms(terms):
@@ -363,11 +421,14 @@ def solve_hierarchy(
 
     Returns:
         :class:`HierarchySolution`. Never NaN: a level whose inputs are not
-        finite, whose weights are negative, or whose QP did not reach the status
+        finite, whose weights are negative, whose QP did not reach the status
         tolerance (every row of its KKT conditions, and every constraint row in
-        ``x``, relative to its own size: :func:`qpjax.solver.qp.kkt_residual`) is not
-        solved. An inequality bound ``h_i = +inf`` means no constraint (the row
-        is dropped); ``−inf`` or NaN in any input is invalid.
+        ``x`` as given and as scaled, relative to its own size:
+        :func:`qpjax.solver.qp.kkt_residual`), or whose duality gap leaves its
+        cost more than the cost tolerance above the optimum
+        (:func:`qpjax.solver.qp.duality_gap`) is not solved. An inequality
+        bound ``h_i = +inf`` means no constraint (the row is dropped); ``−inf``
+        or NaN in any input is invalid.
 
     Every array may carry batch axes through ``jax.vmap``; the structure (number
     of levels, term types, shapes) is static, every value is traced.
@@ -393,6 +454,7 @@ def solve_hierarchy(
 
     glob_ineq, glob_eq = _drop_open_rows(cast(inequalities)), cast(equalities)
     glob_ok = _finite(*[a for t in glob_ineq + glob_eq for a in t])
+    glob_given = _cleaned_terms(glob_ineq + glob_eq)  # the rows as given, for the feasibility check
     glob_ineq, glob_eq = _normalize_rows(_cleaned_terms(glob_ineq)), _normalize_rows(_cleaned_terms(glob_eq))
     solve_level = _solve_level_nullspace if opts.method == "nullspace" else _solve_level_band
 
@@ -402,16 +464,18 @@ def solve_hierarchy(
     G_glob = _stack([t.G for t in glob_ineq], n, dtype)
     active_score = jnp.zeros((G_glob.shape[0],), dtype)
     freeze_active = opts.method == "nullspace" and opts.freeze_active and G_glob.shape[0] > 0
-    level_x, solved, converged, residuals = [], [], [], []
+    level_x, solved, converged, residuals, gaps = [], [], [], [], []
     for lv in split:
         lv = _Level(*(cast(group) for group in lv))
         lv = lv._replace(inequalities=_drop_open_rows(lv.inequalities))
         level_ok = glob_ok & _finite(*[a for grp in lv for t in grp for a in t])
         lv = _Level(*(_cleaned_terms(group) for group in lv))
+        given = glob_given + lv.inequalities + lv.equalities
         lv = lv._replace(inequalities=_normalize_rows(lv.inequalities), equalities=_normalize_rows(lv.equalities))
         held = frozen + ([_active_rows(G_glob, active_score, n)] if freeze_active else [])
-        x, residual, valid, z, s = solve_level(opts, lv, held, glob_ineq, glob_eq, x_prev, n, dtype)
-        conv = residual <= opts.status_tolerance
+        x, residual, gap, valid, z, s = solve_level(opts, lv, held, glob_ineq, glob_eq, x_prev, n, dtype)
+        residual = jnp.maximum(residual, _given_rows_violation(given, x))
+        conv = (residual <= opts.status_tolerance) & (gap <= opts.cost_tolerance)
         ok = level_ok & valid & conv & jnp.all(jnp.isfinite(x))
         x = jnp.where(ok, x, x_prev)
         x = jnp.where(jnp.isfinite(x), x, 0.0)
@@ -419,6 +483,7 @@ def solve_hierarchy(
         solved.append(ok)
         converged.append(conv & jnp.isfinite(residual))
         residuals.append(jnp.where(jnp.isfinite(residual), residual, jnp.inf))
+        gaps.append(jnp.where(jnp.isfinite(gap), gap, jnp.inf))
         x_prev = x
         frozen.extend(t.A for t in lv.costs)
         if freeze_active:
@@ -436,7 +501,14 @@ def solve_hierarchy(
         jnp.where(num_levels_solved > 0, Status.PARTIAL_SOLUTION_FOUND, Status.NO_SOLUTION),
     ).astype(jnp.int32)
     return HierarchySolution(
-        x_out, status, num_levels_solved, solved, jnp.stack(converged), jnp.stack(residuals), jnp.stack(level_x)
+        x_out,
+        status,
+        num_levels_solved,
+        solved,
+        jnp.stack(converged),
+        jnp.stack(residuals),
+        jnp.stack(level_x),
+        jnp.stack(gaps),
     )
 
 

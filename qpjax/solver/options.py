@@ -49,6 +49,12 @@ class SolverOptions:
         status_tolerance: relative residual (stationarity, feasibility,
             complementarity) under which a level counts as solved. ``None``:
             1e-5 in float64, 2e-3 in float32.
+        cost_tolerance: a level also needs its duality gap (how far its cost
+            can be above the optimum, the proximal's pull included) below
+            ``cost_tolerance × (1 + cost)`` to count as solved: a residual that
+            is small row by row can still leave a large cost error along a
+            direction of little curvature. ``None``: 1e-5 in float64, 1e-3 in
+            float32.
         rank_tolerance: singular values of the frozen rows below
             ``rank_tolerance × σ_max`` count as zero (``"nullspace"``).
             ``None``: 1e-7 in float64, 1e-3 in float32.
@@ -86,6 +92,7 @@ class SolverOptions:
     regularization: float = 1e-6
     proximal: float | None = None
     status_tolerance: float | None = None
+    cost_tolerance: float | None = None
     rank_tolerance: float | None = None
     band: float | None = None
     gradient_kappa: float | None = None
@@ -114,6 +121,7 @@ class SolverOptions:
     DEFAULTS: ClassVar[dict[str, tuple[float, float]]] = {
         "proximal": (1e-10, 1e-6),
         "status_tolerance": (1e-5, 2e-3),
+        "cost_tolerance": (1e-5, 1e-3),
         "rank_tolerance": (1e-7, 1e-3),
         "band": (1e-6, 1e-3),
         "gradient_kappa": (1e-8, 1e-5),

@@ -117,7 +117,14 @@ def check(args):
     reference's, lexicographically. Where the reference solves fewer levels than
     claimed and the claim passes both checks, the note is ``"stricter
     reference"``: the reference freezes a level's active rows exactly, while a
-    level within its cost tolerance may leave them."""
+    level within its cost tolerance may leave them.
+
+    A level below the top whose cost is worse than the exact reference's is
+    judged again against the reference *given what the levels above achieved*
+    (their rows frozen at qpjax's level solutions): a level solved within its
+    tolerance leaves the rows it freezes ``O(√tolerance)`` from the exact
+    optimum's, and the optimum of the level below moves with them. Passing
+    that, the note is ``"within tolerance given the levels above"``."""
     arrays, dtype, x, num_levels_solved, level_x = args
     fails = []
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(level_x))):
@@ -134,22 +141,17 @@ def check(args):
     if r == 0:
         return fails + ["reference cannot solve level 0"], None
     x64 = np.asarray(x, np.float64)
-    for lv in levels[:r]:
-        a = b = allowance = 0.0
-        for t in lv:
-            if not isinstance(t, LeastSquares):
-                continue
-            A, y, w = (np.asarray(v, np.float64) for v in t)
-            w = np.broadcast_to(w, y.shape)
-            r_q, r_ref = A @ x64 - y, A @ xs[r - 1] - y
-            a, b = a + np.sum(w * r_q**2), b + np.sum(w * r_ref**2)
-            e = ROUNDING[dtype] * (np.abs(y) + np.abs(A) @ np.abs(x64))  # r's rounding in the working dtype
-            allowance += np.sum(w * (2 * np.abs(r_ref) * e + e**2))
-        if a - b > COST_TOL[dtype] * (1 + abs(b)) + allowance:
-            fails.append(f"cost {a:.6g} vs reference {b:.6g} (allowance {allowance:.3g})")
-            break
-        if b - a > COST_TOL[dtype] * (1 + abs(b)) + allowance:
-            break  # better than the reference on this level, within tolerance above: lower levels may differ
+    worse = _worse_level(levels[:r], dtype, x64, xs[r - 1])
+    note = None
+    if worse is not None and worse[0] > 0:
+        # a level below the top is judged given what the levels above achieved: its
+        # optimum moves with their values, which a solve within tolerance leaves
+        # O(√tolerance) from the exact ones
+        cond, cond_ok = reference_hierarchy(levels[:r], ineq, eq, frozen_at=[level_x[j] for j in range(r - 1)])
+        if len(cond) == r and all(cond_ok) and _worse_level(levels[:r], dtype, x64, cond[r - 1]) is None:
+            worse, note = None, "within tolerance given the levels above"
+    if worse is not None:
+        fails.append(worse[1])
     for j in range(k):
         xj = np.asarray(level_x[j], np.float64)
         for t in list(ineq) + [t for t in levels[j] if isinstance(t, Inequality)]:
@@ -164,4 +166,27 @@ def check(args):
         )
         if v > VIOLATION_TOL[dtype]:
             fails.append(f"equality residual {v:.3g}")
-    return fails, ("stricter reference" if r < k and not fails else None)
+    return fails, ("stricter reference" if r < k and not fails else note if not fails else None)
+
+
+def _worse_level(levels, dtype, x, x_ref):
+    """``(level, message)`` of the first level whose cost at ``x`` is worse than at
+    ``x_ref`` beyond ``COST_TOL`` (relative) plus the rounding allowance, or None
+    (also where a level above is better than the reference beyond the tolerance:
+    the levels below may then differ)."""
+    for k, lv in enumerate(levels):
+        a = b = allowance = 0.0
+        for t in lv:
+            if not isinstance(t, LeastSquares):
+                continue
+            A, y, w = (np.asarray(v, np.float64) for v in t)
+            w = np.broadcast_to(w, y.shape)
+            r_q, r_ref = A @ x - y, A @ x_ref - y
+            a, b = a + np.sum(w * r_q**2), b + np.sum(w * r_ref**2)
+            e = ROUNDING[dtype] * (np.abs(y) + np.abs(A) @ np.abs(x))  # r's rounding in the working dtype
+            allowance += np.sum(w * (2 * np.abs(r_ref) * e + e**2))
+        if a - b > COST_TOL[dtype] * (1 + abs(b)) + allowance:
+            return k, f"level {k} cost {a:.6g} vs reference {b:.6g} (allowance {allowance:.3g})"
+        if b - a > COST_TOL[dtype] * (1 + abs(b)) + allowance:
+            return None
+    return None

@@ -109,8 +109,13 @@ def solve_qp64(P, q, G, h, C, d, x_near=None, near_rows=None, duals=False, rank_
     return (best, ok, best_z) if duals else (best, ok)
 
 
-def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6, rank_rtol=None):
+def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6, rank_rtol=None, frozen_at=None):
     """Returns (level_x list, solved list); stops at the first unsolved level.
+
+    ``frozen_at``: per level above the last, a point (another solver's level
+    solution) at which that level's rows are frozen for the levels below,
+    instead of this reference's own solution: the reference of each level *given
+    what the levels above achieved*.
 
     ``rank_rtol``: relative rank tolerance of the frozen rows; None: 1e-10 for
     float64 input, 1e-6 for float32 input (a Jacobian column that is zero in
@@ -147,16 +152,19 @@ def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6, rank_r
         C = np.vstack([f64(t.C) for t in eq] + frozen_A) if (eq or frozen_A) else np.zeros((0, n))
         d = np.concatenate([f64(t.d) for t in eq] + frozen_b) if (eq or frozen_A) else np.zeros(0)
         n_global = sum(len(f64(t.h)) for t in inequalities)  # rows the level above also met
-        x, ok, z = solve_qp64(H, g, G, h, C, d, xs[-1] if xs else None, n_global, duals=True, rank_rtol=rank_rtol)
+        k = len(xs)
+        near = None if not xs else (f64(frozen_at[k - 1]) if frozen_at is not None else xs[-1])
+        x, ok, z = solve_qp64(H, g, G, h, C, d, near, n_global, duals=True, rank_rtol=rank_rtol)
         if not ok:
             solved.append(False)
             break
         xs.append(x)
         solved.append(True)
+        x_freeze = f64(frozen_at[k]) if frozen_at is not None and k < len(frozen_at) else x
         for t in terms:
             if isinstance(t, LeastSquares):
                 frozen_A.append(f64(t.A))
-                frozen_b.append(f64(t.A) @ x)
+                frozen_b.append(f64(t.A) @ x_freeze)
         # strongly active global rows hold at every optimum of this level (strict
         # complementarity): frozen as equalities. Without this, where a saturated
         # level leaves the next a set with no interior, Clarabel reported "Solved"
@@ -166,7 +174,7 @@ def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6, rank_r
         strong = (zg > 1e-6 * (1 + np.max(zg, initial=0))) & (np.abs(Gg @ x - hg) <= 1e-7 * (1 + np.abs(hg)))
         if np.any(strong):  # at their value (within the solver's tolerance of the bound)
             frozen_A.append(Gg[strong])
-            frozen_b.append(Gg[strong] @ x)
+            frozen_b.append(Gg[strong] @ x_freeze)
     return xs, solved
 
 
