@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from qpjax.errors import ConfigurationError, ShapeError
-from qpjax.solver import nullspace
+from qpjax.solver import linalg, nullspace
 from qpjax.solver.linalg import full_precision
 from qpjax.solver.options import SolverOptions
 from qpjax.solver.qp import duality_gap, kkt_residual, row_violation, solve_qp
@@ -192,40 +192,32 @@ def _cost_matrices(lv: _Level, n, dtype):
     return H, g, valid
 
 
-# relative rounding of a task residual A x − b in the working dtype, in eps
-COST_ROUNDING_EPS = 100
-
-
 def _level_cost(lv: _Level, x):
-    """``(cost, rounding)``: the level's cost ``Σ ‖A x − b‖²_W + cᵀx`` at ``x``
-    in the terms' units, and how much of it the working dtype cannot resolve:
-    ``Σ w (2|r| e + e²)`` with ``e = COST_ROUNDING_EPS · eps · (|b| + |A||x|)``
-    the rounding of each residual ``r = A x − b``."""
+    """The level's cost ``Σ ‖A x − b‖²_W + cᵀx`` at ``x``, in the terms' units."""
     c = jnp.zeros((), x.dtype)
-    rounding = jnp.zeros((), x.dtype)
-    unit = COST_ROUNDING_EPS * jnp.finfo(x.dtype).eps
     for t in lv.costs:
         r = t.A @ x - t.b
-        w = jnp.maximum(jnp.broadcast_to(t.weight, r.shape), 0.0)
-        e = unit * (jnp.abs(t.b) + jnp.abs(t.A) @ jnp.abs(x))
-        c = c + jnp.sum(w * r**2)
-        rounding = rounding + jnp.sum(w * (2.0 * jnp.abs(r) * e + e * e))
+        c = c + jnp.sum(jnp.maximum(jnp.broadcast_to(t.weight, r.shape), 0.0) * r**2)
     for t in lv.linear:
         c = c + t.c @ x
-        rounding = rounding + unit * (jnp.abs(t.c) @ jnp.abs(x))
-    return c, rounding
+    return c
 
 
 def _relative_gap(opts: SolverOptions, lv, Q, q, G, h, sol, sigma, x):
     """How far the level's cost may be above its optimum, relative to
-    ``1 + |cost|``: the duality gap of the level QP
-    (:func:`qpjax.solver.qp.duality_gap`, the proximal ``ρ``'s pull included),
-    scaled back by the cost normalization ``σ``, less the cost's rounding in the
-    working dtype (:func:`_level_cost`; no dtype can prove a cost below it)."""
-    gap = duality_gap(Q, q, G, h, sol, opts.proximal)
-    cost, rounding = _level_cost(lv, x)
-    excess = jnp.maximum(jnp.abs(sigma * gap) - rounding, 0.0)
-    return jax.lax.stop_gradient(excess / (1.0 + jnp.abs(cost)))
+    ``1 + |cost|``: the duality gap of the QP solved
+    (:func:`qpjax.solver.qp.duality_gap`, with the proximal ``ρ`` on ``Q``) plus
+    ``½ρ‖z‖²``, what the proximal term can hold the solution back by (``z*``
+    taken as ``z``), scaled back by the cost normalization ``σ``. No allowance
+    is made for rounding: where float32 cannot resolve a cost to the tolerance
+    (a cost scale of 1e8), the level is not called solved. (Measured on the
+    136 wrong answers of a 100k fuzz run: with the cost's rounding subtracted
+    and the proximal's pull measured in ``(Q + ρI)⁻¹``, 9 of them were called
+    solved again; with each stationarity component also reduced by 10 eps of
+    its terms, 13. As here, 1.)"""
+    Q_solved = linalg.add_diagonal(Q, opts.proximal)
+    gap = duality_gap(Q_solved, q, G, h, sol) + 0.5 * opts.proximal * (sol.x @ sol.x)
+    return jax.lax.stop_gradient(jnp.abs(sigma * gap) / (1.0 + jnp.abs(_level_cost(lv, x))))
 
 
 def _solve_level_nullspace(opts: SolverOptions, lv, frozen, glob_ineq, glob_eq, x_prev, n, dtype):

@@ -290,45 +290,26 @@ def row_violation(G, h, x) -> jax.Array:
     return jnp.max(jnp.maximum(G @ x - h, 0.0) / (1.0 + jnp.abs(h) + jnp.abs(G) @ jnp.abs(x)), initial=0.0)
 
 
-# rounding of a stationarity component Qx + q + Gᵀz, in eps of the terms' size
-RESIDUAL_ROUNDING_EPS = 10
-
-
-def duality_gap(Q, q, G, h, sol: QPSolution, proximal: float = 0.0) -> jax.Array:
+def duality_gap(Q, q, G, h, sol: QPSolution) -> jax.Array:
     """An upper bound on ``f(x) − f*`` for the QP without equalities,
-    ``f(x) = ½xᵀQx + qᵀx``, at a feasible ``x``: the Lagrangian duality gap for
-    a dual ``z ≥ 0``,
+    ``f(x) = ½xᵀQx + qᵀx``, ``Q ≻ 0``, at a feasible ``x``: the Lagrangian
+    duality gap for a dual ``z ≥ 0``,
 
         f(x) − g(z) = zᵀ(h − Gx) + ½ rᵀQ⁻¹r,    r = Qx + q + Gᵀz
 
     (``g(z) = min_x f(x) + zᵀ(Gx − h) ≤ f*``; an identity for every ``x`` and
-    every ``z ≥ 0``, ``Q ≻ 0``). It is taken at two duals, the solver's ``z`` and
-    ``z`` on the rows with ``z_i ≥ s_i`` only (an interior point leaves
-    ``z_i s_i ≈ μ`` on rows far from their bound, which in the first form add
-    ``z_i (h_i − G_i x)`` though they hardly move ``x``), and the smaller is
-    returned. A small stationarity residual along a direction of little
-    curvature can hide a large cost error, which ``½ rᵀQ⁻¹r`` does not.
-
-    ``proximal``: ``ρ`` of a solve of the QP with ``Q + ρI`` (``Q`` may then be
-    singular): ``r`` stays the residual of ``Q``, measured in ``(Q + ρI)⁻¹``. At
-    the proximal solution this is ``½ρ² Σ x_i² / (λ_i + ρ)`` over the
-    eigen-directions of ``Q``: the proximal's pull on the cost, to first order
-    where ``λ_i ≫ ρ``, and ``½ρx_i²`` where ``Q`` has no curvature.
-
-    Each component of ``r`` is first reduced by its rounding in the working
-    dtype (``RESIDUAL_ROUNDING_EPS · eps`` of the size of its terms): in
-    float32 a residual at the rounding level, divided by a curvature of ``ρ``,
-    would otherwise make every level with a large cost scale look unsolved."""
+    every ``z ≥ 0``). It is taken at two duals, the solver's ``z`` and ``z`` on
+    the rows with ``z_i ≥ s_i`` only (an interior point leaves ``z_i s_i ≈ μ`` on
+    rows far from their bound, which in the first form add ``z_i (h_i − G_i x)``
+    though they hardly move ``x``), and the smaller is returned. A small
+    stationarity residual along a direction of little curvature can hide a
+    large cost error, which ``½ rᵀQ⁻¹r`` does not."""
     x = sol.x
-    L = linalg.cholesky(linalg.add_diagonal(Q, proximal) if proximal else Q)
+    L = linalg.cholesky(Q)
     slack = h - G @ x
-    unit = RESIDUAL_ROUNDING_EPS * jnp.finfo(x.dtype).eps
 
     def gap(z):
         r = Q @ x + q + G.T @ z
-        # what of r the dtype can resolve: each component less its rounding
-        noise = unit * (jnp.abs(Q) @ jnp.abs(x) + jnp.abs(q) + jnp.abs(G).T @ z)
-        r = jnp.sign(r) * jnp.maximum(jnp.abs(r) - noise, 0.0)
         return z @ slack + 0.5 * (r @ linalg.cho_solve(L, r))
 
     z = jnp.maximum(sol.z, 0.0)
