@@ -194,10 +194,10 @@ def _cost_matrices(lv: _Level, n, dtype):
 
 def _level_cost(lv: _Level, x):
     """The level's cost ``Σ ‖A x − b‖²_W + cᵀx`` at ``x``, in the terms' units."""
-    c = jnp.zeros((), x.dtype)
+    c = jnp.zeros((), jnp.result_type(x))
     for t in lv.costs:
         r = t.A @ x - t.b
-        c = c + jnp.sum(jnp.maximum(jnp.broadcast_to(t.weight, r.shape), 0.0) * r**2)
+        c = c + jnp.sum(jnp.broadcast_to(t.weight, r.shape) * r**2)
     for t in lv.linear:
         c = c + t.c @ x
     return c
@@ -210,11 +210,8 @@ def _relative_gap(opts: SolverOptions, lv, Q, q, G, h, sol, sigma, x):
     ``½ρ‖z‖²``, what the proximal term can hold the solution back by (``z*``
     taken as ``z``), scaled back by the cost normalization ``σ``. No allowance
     is made for rounding: where float32 cannot resolve a cost to the tolerance
-    (a cost scale of 1e8), the level is not called solved. (Measured on the
-    136 wrong answers of a 100k fuzz run: with the cost's rounding subtracted
-    and the proximal's pull measured in ``(Q + ρI)⁻¹``, 9 of them were called
-    solved again; with each stationarity component also reduced by 10 eps of
-    its terms, 13. As here, 1.)"""
+    (a cost scale of 1e8), the level is not called solved (``docs/solver.md``
+    has the measurement behind this choice)."""
     Q_solved = linalg.add_diagonal(Q, opts.proximal)
     gap = duality_gap(Q_solved, q, G, h, sol) + 0.5 * opts.proximal * (sol.x @ sol.x)
     return jax.lax.stop_gradient(jnp.abs(sigma * gap) / (1.0 + jnp.abs(_level_cost(lv, x))))
@@ -508,17 +505,7 @@ def level_costs(levels: Sequence, x: jax.Array) -> jax.Array:
     """``(L,)`` each level's cost ``Σ ‖A x − b‖²_W + cᵀx`` at ``x`` (no regularization)."""
     if isinstance(levels, _TERMS):
         levels = [levels]
-    out = []
-    for k, lv in enumerate(levels):
-        lv = _split_level(lv, k)
-        c = jnp.zeros((), jnp.result_type(x))
-        for t in lv.costs:
-            r = t.A @ x - t.b
-            c = c + jnp.sum(jnp.broadcast_to(t.weight, r.shape) * r**2)
-        for t in lv.linear:
-            c = c + t.c @ x
-        out.append(c)
-    return jnp.stack(out)
+    return jnp.stack([_level_cost(_split_level(lv, k), x) for k, lv in enumerate(levels)])
 
 
 def levels_by_priority(prioritized: Sequence[tuple[int, Any]]) -> list[list]:
