@@ -8,6 +8,7 @@ import pytest
 
 import qpjax
 from qpjax.testing.fuzz import CLASSES, STRUCTURES, check, draw, terms
+from qpjax.testing.reference import reference_hierarchy
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
@@ -61,3 +62,30 @@ def test_recorded_false_claims_are_no_longer_claimed():
         sol = solve[dtype](*terms(problem, dtype))
         fails, _ = check((problem, dtype, np.asarray(sol.x), sol.num_levels_solved, np.asarray(sol.level_x)))
         assert not fails, (structure, index, fails)
+
+
+def test_check_judges_every_level_below_a_worse_one_given_the_level_above():
+    """A level-1 point off its optimum (level 0 kept), and a level 2 optimal given
+    it: judged given the levels above, level 2 is right and level 1 is not."""
+    rng = np.random.default_rng(7)
+    problem = draw(STRUCTURES[3], "plain", rng)  # 5 variables, levels of 2, 2 and 5 rows
+    problem["h_box"] = problem["h_box"] + 10.0  # no row active: the check is about costs
+    problem["h_gen"] = problem["h_gen"] + 10.0
+    levels, ineq, eq = terms(problem, np.float64)
+    xs, ok = reference_hierarchy(levels, ineq, eq)
+    assert all(ok)
+    A0 = np.vstack([problem["levels"][0][0], problem["C"]])
+    N = np.linalg.svd(A0)[2][np.linalg.matrix_rank(A0) :].T  # moves that keep level 0 and the equality
+    A1, b1, w1 = problem["levels"][1]
+    cost1 = lambda x: np.sum(w1 * (A1 @ x - b1) ** 2)
+    step = N @ rng.normal(size=N.shape[1])
+    x1 = xs[1] + step * np.sqrt(0.05 * (1 + cost1(xs[1])) / (cost1(xs[1] + step) - cost1(xs[1])))
+    assert cost1(x1) > 1.01 * cost1(xs[1])  # level 1 wrong by ~5 %
+    given, ok = reference_hierarchy(levels, ineq, eq, frozen_at=[xs[0], x1])
+    assert all(ok)
+    level_x = np.stack([xs[0], x1, given[2]])
+    fails, _ = check((problem, np.float64, given[2], 3, level_x))
+    assert fails and fails[0].startswith("level 1"), fails
+    # the same levels with level 1 optimal: level 2 given it is no failure
+    fails, _ = check((problem, np.float64, xs[2], 3, np.stack(xs)))
+    assert not fails, fails

@@ -120,11 +120,13 @@ def check(args):
     level within its cost tolerance may leave them.
 
     A level below the top whose cost is worse than the exact reference's is
-    judged again against the reference *given what the levels above achieved*
-    (their rows frozen at qpjax's level solutions): a level solved within its
-    tolerance leaves the rows it freezes ``O(√tolerance)`` from the exact
-    optimum's, and the optimum of the level below moves with them. Passing
-    that, the note is ``"within tolerance given the levels above"``."""
+    judged again, and so is every level below it, each against the reference
+    *given the solution qpjax handed it* (the rows of every level above frozen
+    at qpjax's solution of the level just above, and the rows strongly active
+    there where that point is on them): a level solved within its tolerance
+    leaves the rows it freezes ``O(√tolerance)`` from the exact optimum's, and
+    the optimum of the level below moves with them. Passing that, the note is
+    ``"within tolerance given the levels above"``."""
     arrays, dtype, x, num_levels_solved, level_x = args
     fails = []
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(level_x))):
@@ -147,9 +149,9 @@ def check(args):
         # a level below the top is judged given what the levels above achieved: its
         # optimum moves with their values, which a solve within tolerance leaves
         # O(√tolerance) from the exact ones
-        cond, cond_ok = reference_hierarchy(levels[:r], ineq, eq, frozen_at=[level_x[j] for j in range(r - 1)])
-        if len(cond) == r and all(cond_ok) and _worse_level(levels[:r], dtype, x64, cond[r - 1]) is None:
-            worse, note = None, "within tolerance given the levels above"
+        worse = _worse_given_above(levels[:r], ineq, eq, dtype, x64, level_x, worse[0])
+        if worse is None:
+            note = "within tolerance given the levels above"
     if worse is not None:
         fails.append(worse[1])
     for j in range(k):
@@ -189,4 +191,18 @@ def _worse_level(levels, dtype, x, x_ref):
             return k, f"level {k} cost {a:.6g} vs reference {b:.6g} (allowance {allowance:.3g})"
         if b - a > COST_TOL[dtype] * (1 + abs(b)) + allowance:
             return None
+    return None
+
+
+def _worse_given_above(levels, ineq, eq, dtype, x, level_x, first):
+    """``(level, message)`` of the first level from ``first`` on whose cost at ``x``
+    is worse than the reference's optimum *given the level above's solution*
+    (``reference_hierarchy(frozen_at=level_x[:j])``), or None."""
+    for j in range(first, len(levels)):
+        cond, ok = reference_hierarchy(levels[: j + 1], ineq, eq, frozen_at=[level_x[i] for i in range(j)])
+        if len(cond) <= j or not all(ok):
+            return j, f"level {j}: the reference given the levels above cannot solve it"
+        worse = _worse_level([levels[j]], dtype, x, cond[j])
+        if worse is not None:
+            return j, f"level {j} (given the levels above) " + worse[1].split(" ", 2)[2]
     return None

@@ -8,6 +8,8 @@ import scipy.sparse as sp
 
 from qpjax.solver.terms import Equality, Inequality, LeastSquares, Linear
 
+ON_ROW_RTOL = 1e-5  # a frozen_at point this close to a bound (relative) is on it
+
 
 def _terms(level):
     return (level,) if isinstance(level, (LeastSquares, Linear, Inequality, Equality)) else tuple(level)
@@ -66,6 +68,9 @@ def solve_qp64(P, q, G, h, C, d, x_near=None, near_rows=None, duals=False, rank_
     it feasible. ``rank_rtol``: singular values of ``C`` below it (relative)
     count as zero."""
     n = P.shape[0]
+    if x_near is not None and len(G):
+        near = np.arange(len(G)) < (len(G) if near_rows is None else near_rows)
+        h = np.where(near, np.maximum(h, G @ x_near), h)
     if len(C):
         U, sv, Vt = np.linalg.svd(C)
         rank = int(np.sum(sv > rank_rtol * sv[0]))
@@ -88,10 +93,6 @@ def solve_qp64(P, q, G, h, C, d, x_near=None, near_rows=None, duals=False, rank_
     # answer is checked against it in x below
     held = np.max(np.abs(Gr), axis=1, initial=0.0) <= rank_rtol * (1 + np.max(np.abs(G), axis=1, initial=0.0))
     Gr, hr = Gr[~held], hr[~held]
-    if x_near is not None and len(Gr):
-        k = len(G) if near_rows is None else near_rows
-        near = np.arange(len(G))[~held] < k
-        hr = np.where(near, np.maximum(hr, Gr @ (N.T @ (x_near - x_p))), hr)
     best, best_cost, best_z = None, np.inf, None
     m = Pr.shape[0]
     for y, ok, z in (_clarabel(Pr, qr, Gr, hr, np.zeros((0, m)), np.zeros(0)), _daqp(Pr, qr, Gr, hr)):
@@ -113,9 +114,12 @@ def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6, rank_r
     """Returns (level_x list, solved list); stops at the first unsolved level.
 
     ``frozen_at``: per level above the last, a point (another solver's level
-    solution) at which that level's rows are frozen for the levels below,
-    instead of this reference's own solution: the reference of each level *given
-    what the levels above achieved*.
+    solution): level ``k`` is solved with the rows of every level above frozen
+    at their values at ``frozen_at[k − 1]`` (the point that solver handed level
+    ``k``) instead of at this reference's own solutions, and a row strongly
+    active at this reference's level ``j`` is frozen only where ``frozen_at[j]``
+    is on it (``ON_ROW_RTOL``): the reference of each level *given what the
+    levels above achieved*.
 
     ``rank_rtol``: relative rank tolerance of the frozen rows; None: 1e-10 for
     float64 input, 1e-6 for float32 input (a Jacobian column that is zero in
@@ -150,9 +154,14 @@ def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6, rank_r
         G = np.where(np.isposinf(h)[:, None], 0.0, G)  # h = +inf: no constraint
         h = np.where(np.isposinf(h), 1.0, h)
         C = np.vstack([f64(t.C) for t in eq] + frozen_A) if (eq or frozen_A) else np.zeros((0, n))
+        k = len(xs)
+        if frozen_at is not None and k:
+            # every row frozen above at the one point the level above reached: the
+            # rows are consistent, where freezing each level at its own point would
+            # leave them O(tolerance) apart
+            frozen_b = [blk @ f64(frozen_at[k - 1]) for blk in frozen_A]
         d = np.concatenate([f64(t.d) for t in eq] + frozen_b) if (eq or frozen_A) else np.zeros(0)
         n_global = sum(len(f64(t.h)) for t in inequalities)  # rows the level above also met
-        k = len(xs)
         near = None if not xs else (f64(frozen_at[k - 1]) if frozen_at is not None else xs[-1])
         x, ok, z = solve_qp64(H, g, G, h, C, d, near, n_global, duals=True, rank_rtol=rank_rtol)
         if not ok:
@@ -172,6 +181,10 @@ def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6, rank_r
         # (measured on saturated 3-level Panda controllers)
         zg, Gg, hg = z[:n_global], G[:n_global], h[:n_global]
         strong = (zg > 1e-6 * (1 + np.max(zg, initial=0))) & (np.abs(Gg @ x - hg) <= 1e-7 * (1 + np.abs(hg)))
+        if frozen_at is not None and k < len(frozen_at):
+            # given another solver's point: a row it left is no row it achieved
+            scale = 1 + np.abs(hg) + np.abs(Gg) @ np.abs(x_freeze)
+            strong &= np.abs(Gg @ x_freeze - hg) <= ON_ROW_RTOL * scale
         if np.any(strong):  # at their value (within the solver's tolerance of the bound)
             frozen_A.append(Gg[strong])
             frozen_b.append(Gg[strong] @ x_freeze)
