@@ -395,3 +395,40 @@ def test_float32_gradients_of_random_hierarchies_at_active_bounds():
         assert np.all(np.abs(g32[same]) <= 1e3 * (np.abs(g64[same]) + 1e-3)), structure
     assert np.concatenate(same_all).mean() >= 0.95
     assert np.concatenate(within).mean() >= 0.99, [w.mean() for w in within]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_heavily_weighted_redundant_task_against_a_box_is_solved(dtype):
+    """A 6-row task on 7 variables, weight 1e2…1e4, its target reachable only with
+    the free direction pushed by the box: every level called solved has the
+    float64 reference's cost, and in float64 every one is called solved (the
+    proximal's pull counted as ``ρ²xᵀ(Q + ρI)⁻¹x``, not ``½ρ‖x‖²``: 45 of 48)."""
+    rng = np.random.default_rng(11)
+    problems, refs = [], []
+    while len(problems) < 48:
+        A = rng.normal(size=(6, 7))
+        x_star = rng.uniform(-0.8, 0.8, size=7)
+        u = np.abs(x_star) + rng.uniform(0.0, 0.3, size=7)  # x_star inside the box
+        if np.all(np.abs(np.linalg.pinv(A) @ (A @ x_star)) <= u):
+            continue  # the minimum-norm solution fits the box: nothing to push
+        w = np.full(6, 10.0 ** rng.uniform(2, 4))
+        levels = [[qpjax.LeastSquares(A.astype(dtype), (A @ x_star).astype(dtype), w.astype(dtype))]]
+        box = qpjax.Inequality(np.vstack([np.eye(7), -np.eye(7)]).astype(dtype), np.concatenate([u, u]).astype(dtype))
+        problems.append((levels, [box]))
+        xs, ok = reference_hierarchy(levels, [box])
+        assert ok[0]
+        refs.append(np.sum(w * (A @ xs[0] - A @ x_star) ** 2))
+    stacked = jax.tree.map(lambda *a: np.stack(a), *problems)
+    sol = jax.jit(jax.vmap(lambda lv, iq: qpjax.solve_hierarchy(lv, iq)))(*stacked)
+    solved = np.asarray(sol.num_levels_solved) == 1
+    if dtype == np.float64:
+        assert np.all(solved), np.mean(solved)
+    # float32: the free direction's pull is ~ρ‖x‖² of a cost scale of 1e4, above
+    # the tolerance where the cost error is not (18 of 48 called solved)
+    assert np.sum(solved) >= (48 if dtype == np.float64 else 12)
+    tol = 1e-3 if dtype == np.float32 else 1e-5
+    for i in np.where(solved)[0]:
+        (t,) = problems[i][0][0]
+        x = np.asarray(sol.x[i], np.float64)
+        A, b, w = (np.asarray(a, np.float64) for a in t)
+        assert np.sum(w * (A @ x - b) ** 2) - refs[i] <= tol * (1 + refs[i]), i

@@ -207,13 +207,13 @@ def _relative_gap(opts: SolverOptions, lv, Q, q, G, h, sol, sigma, x):
     """How far the level's cost may be above its optimum, relative to
     ``1 + |cost|``: the duality gap of the QP solved
     (:func:`qpjax.solver.qp.duality_gap`, with the proximal ``ρ`` on ``Q``) plus
-    ``½ρ‖z‖²``, what the proximal term can hold the solution back by (``z*``
-    taken as ``z``), scaled back by the cost normalization ``σ``. No allowance
+    ``ρ² zᵀ(Q + ρI)⁻¹z``, what the proximal term can hold the step ``z`` back
+    by, scaled back by the cost normalization ``σ``. No allowance
     is made for rounding: where float32 cannot resolve a cost to the tolerance
     (a cost scale of 1e8), the level is not called solved (``docs/solver.md``
     has the measurement behind this choice)."""
     Q_solved = linalg.add_diagonal(Q, opts.proximal)
-    gap = duality_gap(Q_solved, q, G, h, sol) + 0.5 * opts.proximal * (sol.x @ sol.x)
+    gap = duality_gap(Q_solved, q, G, h, sol, opts.proximal)
     return jax.lax.stop_gradient(jnp.abs(sigma * gap) / (1.0 + jnp.abs(_level_cost(lv, x))))
 
 

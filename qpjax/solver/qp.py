@@ -290,7 +290,7 @@ def row_violation(G, h, x) -> jax.Array:
     return jnp.max(jnp.maximum(G @ x - h, 0.0) / (1.0 + jnp.abs(h) + jnp.abs(G) @ jnp.abs(x)), initial=0.0)
 
 
-def duality_gap(Q, q, G, h, sol: QPSolution) -> jax.Array:
+def duality_gap(Q, q, G, h, sol: QPSolution, proximal=0.0) -> jax.Array:
     """An upper bound on ``f(x) − f*`` for the QP without equalities,
     ``f(x) = ½xᵀQx + qᵀx``, ``Q ≻ 0``, at a feasible ``x``: the Lagrangian
     duality gap for a dual ``z ≥ 0``,
@@ -303,7 +303,14 @@ def duality_gap(Q, q, G, h, sol: QPSolution) -> jax.Array:
     rows far from their bound, which in the first form add ``z_i (h_i − G_i x)``
     though they hardly move ``x``), and the smaller is returned. A small
     stationarity residual along a direction of little curvature can hide a
-    large cost error, which ``½ rᵀQ⁻¹r`` does not."""
+    large cost error, which ``½ rᵀQ⁻¹r`` does not.
+
+    ``proximal``: where ``Q`` is ``Q₀ + ρI`` with ``ρ`` a proximal term added to
+    the QP of interest ``Q₀``, ``ρ² xᵀQ⁻¹x`` is added for the pull of that term
+    (the first-order change of the cost on removing it, ``ρxᵀδ`` with the
+    step ``δ = Q⁻¹ρx``). Along a direction of curvature ``λ`` of ``Q₀`` the
+    pull's true cost is ``½ρ²x²/λ``, which the term bounds where ``λ ≥ ρ``;
+    flatter directions count ``≈ ρx²``."""
     x = sol.x
     L = linalg.cholesky(Q)
     slack = h - G @ x
@@ -313,4 +320,5 @@ def duality_gap(Q, q, G, h, sol: QPSolution) -> jax.Array:
         return z @ slack + 0.5 * (r @ linalg.cho_solve(L, r))
 
     z = jnp.maximum(sol.z, 0.0)
-    return jnp.minimum(gap(z), gap(jnp.where(z >= sol.s, z, 0.0)))
+    pull = proximal**2 * (x @ linalg.cho_solve(L, x))
+    return jnp.minimum(gap(z), gap(jnp.where(z >= sol.s, z, 0.0))) + pull
