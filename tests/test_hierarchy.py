@@ -397,7 +397,7 @@ def test_float32_gradients_of_random_hierarchies_at_active_bounds():
     assert np.concatenate(within).mean() >= 0.99, [w.mean() for w in within]
 
 
-@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("dtype", [pytest.param(np.float32, marks=pytest.mark.slow), np.float64])
 def test_heavily_weighted_redundant_task_against_a_box_is_solved(dtype):
     """A 6-row task on 7 variables, weight 1e2…1e4, its target reachable only with
     the free direction pushed by the box: every level called solved has the
