@@ -199,3 +199,25 @@ def test_duality_gap_bounds_the_cost_error_against_clarabel():
         at_solution = float(gap(Q[i], q[i], G[i], h[i], st.x, st.s, st.z))
         assert -1e-12 <= at_solution < 1e-8 * (1 + abs(f_ref))
         assert at_solution >= f(i, np.asarray(st.x)) - f_ref - 1e-10
+
+
+def test_proximal_pull_in_the_gap_bounds_the_cost_of_the_proximal_term():
+    """At the exact solution of the proximal QP (``Q + ρI``, Clarabel), the gap with
+    ``proximal=ρ`` is at least the cost above the optimum of the QP of ``Q``, and,
+    with no bound active, within 2.5× of it where every curvature is well above
+    ``ρ`` (``½ρ‖x‖²`` there is ``λ/ρ`` times too large)."""
+    from qpjax.solver.qp import QPSolution, duality_gap
+
+    Q, q, G, h = random_qps(5)
+    rho = 1e-3
+    gap = jax.jit(lambda Q, q, G, h, x, s, z: duality_gap(Q, q, G, h, QPSolution(x, s, z, jnp.zeros(0)), rho))
+    f = lambda i, x: 0.5 * x @ Q[i] @ x + q[i] @ x
+    for i in range(B):
+        Q_rho = Q[i] + rho * np.eye(N)
+        for h_i in (h[i], h[i] + 1e3):  # bounds active; none active
+            x, z = clarabel_x(Q_rho, q[i], G[i], h_i, duals=True)
+            error = f(i, x) - f(i, clarabel_x(Q[i], q[i], G[i], h_i))
+            bound = float(gap(Q_rho, q[i], G[i], h_i, x, h_i - G[i] @ x, z))
+            assert bound >= error - 1e-12, (i, bound, error)
+        assert error > 1e-9 and bound <= 2.5 * error + 1e-10, (i, bound, error)
+        assert 0.5 * rho * x @ x > 10 * error  # the form it replaces
