@@ -421,11 +421,9 @@ def test_heavily_weighted_redundant_task_against_a_box_is_solved(dtype):
     stacked = jax.tree.map(lambda *a: np.stack(a), *problems)
     sol = jax.jit(jax.vmap(lambda lv, iq: qpjax.solve_hierarchy(lv, iq)))(*stacked)
     solved = np.asarray(sol.num_levels_solved) == 1
-    if dtype == np.float64:
-        assert np.all(solved), np.mean(solved)
     # float32: the free direction's pull is ~ρ‖x‖² of a cost scale of 1e4, above
     # the tolerance where the cost error is not (18 of 48 called solved)
-    assert np.sum(solved) >= (48 if dtype == np.float64 else 12)
+    assert np.sum(solved) >= (48 if dtype == np.float64 else 12), np.sum(solved)
     tol = 1e-3 if dtype == np.float32 else 1e-5
     for i in np.where(solved)[0]:
         (t,) = problems[i][0][0]

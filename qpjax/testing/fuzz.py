@@ -171,12 +171,12 @@ def check(args):
     return fails, ("stricter reference" if r < k and not fails else note if not fails else None)
 
 
-def _worse_level(levels, dtype, x, x_ref):
+def _worse_level(levels, dtype, x, x_ref, start=0):
     """``(level, message)`` of the first level whose cost at ``x`` is worse than at
     ``x_ref`` beyond ``COST_TOL`` (relative) plus the rounding allowance, or None
     (also where a level above is better than the reference beyond the tolerance:
-    the levels below may then differ)."""
-    for k, lv in enumerate(levels):
+    the levels below may then differ). ``start``: the number of ``levels[0]``."""
+    for k, lv in enumerate(levels, start):
         a = b = allowance = 0.0
         for t in lv:
             if not isinstance(t, LeastSquares):
@@ -202,7 +202,7 @@ def _worse_given_above(levels, ineq, eq, dtype, x, level_x, first):
         cond, ok = reference_hierarchy(levels[: j + 1], ineq, eq, frozen_at=[level_x[i] for i in range(j)])
         if len(cond) <= j or not all(ok):
             return j, f"level {j}: the reference given the levels above cannot solve it"
-        worse = _worse_level([levels[j]], dtype, x, cond[j])
+        worse = _worse_level([levels[j]], dtype, x, cond[j], start=j)
         if worse is not None:
-            return j, f"level {j} (given the levels above) " + worse[1].split(" ", 2)[2]
+            return j, worse[1] + " given the levels above"
     return None

@@ -169,11 +169,11 @@ def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6, rank_r
             break
         xs.append(x)
         solved.append(True)
-        x_freeze = f64(frozen_at[k]) if frozen_at is not None and k < len(frozen_at) else x
+        # (with frozen_at, the values are taken again at the next level's point)
         for t in terms:
             if isinstance(t, LeastSquares):
                 frozen_A.append(f64(t.A))
-                frozen_b.append(f64(t.A) @ x_freeze)
+                frozen_b.append(f64(t.A) @ x)
         # strongly active global rows hold at every optimum of this level (strict
         # complementarity): frozen as equalities. Without this, where a saturated
         # level leaves the next a set with no interior, Clarabel reported "Solved"
@@ -183,11 +183,12 @@ def reference_hierarchy(levels, inequalities=(), equalities=(), eps=1e-6, rank_r
         strong = (zg > 1e-6 * (1 + np.max(zg, initial=0))) & (np.abs(Gg @ x - hg) <= 1e-7 * (1 + np.abs(hg)))
         if frozen_at is not None and k < len(frozen_at):
             # given another solver's point: a row it left is no row it achieved
-            scale = 1 + np.abs(hg) + np.abs(Gg) @ np.abs(x_freeze)
-            strong &= np.abs(Gg @ x_freeze - hg) <= ON_ROW_RTOL * scale
+            x_given = f64(frozen_at[k])
+            scale = 1 + np.abs(hg) + np.abs(Gg) @ np.abs(x_given)
+            strong &= np.abs(Gg @ x_given - hg) <= ON_ROW_RTOL * scale
         if np.any(strong):  # at their value (within the solver's tolerance of the bound)
             frozen_A.append(Gg[strong])
-            frozen_b.append(Gg[strong] @ x_freeze)
+            frozen_b.append(Gg[strong] @ x)
     return xs, solved
 
 
