@@ -9,6 +9,8 @@ structure a batch, so each structure compiles once):
 * ``local_infeasible``: a level-local row that contradicts the box (that level
   and the ones below it cannot be solved);
 * ``cost_scale``: one level's task scaled by 1e3–1e4 (costs ~1e8 beside O(1) rows);
+* ``tiny_scale``: one level's task scaled by 1e-4–1e-3;
+* ``zero_weight``: one level, or half its rows, of weight 0;
 * ``row_scale``: constraint rows scaled by 1e-3 … 1e3, box bounds up to 1e3;
 * ``huge_bounds``: bounds of 1e6–1e12 or ``+inf`` on some rows;
 * ``bad_values``: NaN / ±inf in a random entry of ``A``, ``b``, a weight, ``G``
@@ -17,13 +19,14 @@ structure a batch, so each structure compiles once):
 Checks, per input, in float32 and float64: every output field of
 :class:`qpjax.HierarchySolution` is finite (``residual`` may be ``inf`` where
 it is not computable: it is a diagnostic, not a command); every level reported
-solved agrees with the float64 reference (``qpjax/testing/reference.py``): the
-reference can solve it, its costs are not worse lexicographically than the
-reference's by more than ``COST_TOL`` (relative, ``1 + |cost|``) plus what
-rounding the task residual ``A x − b`` to ``ROUNDING × (|b| + |A||x|)`` per row
-allows, and no row
-is violated by more than ``VIOLATION_TOL`` (relative,
-``1 + |h_i| + |G_i||x|``).
+solved agrees with the textbook float64 reference given the solution qpjax
+handed it (``qpjax/testing/textbook.py``; ``qpjax.testing.fuzz.check``): the
+reference can solve it, its cost at its own solution and at the command is not
+above the reference's optimum by more than ``COST_TOL`` (relative,
+``1 + |cost|``) plus what rounding the task residual ``A x − b`` to
+``ROUNDING × (|b| + |A||x|)`` per row allows, and no row is violated by more
+than ``VIOLATION_TOL`` (relative, ``1 + |h_i| + |G_i||x|``). A false failure is
+a first unsolved level that the reference solves given the level above.
 
 Controllers: random states of the Panda 2-level velocity and torque
 controllers and of the 8-thruster ROV, with NaN, ±inf and huge entries in
@@ -77,8 +80,10 @@ def hierarchy_fuzz(problems, dtype, seed, pool, batch=512):
             results = pool.map(check, [(problems_np[i], dtype, x[i], ls[i], lx[i]) for i in range(B)], chunksize=16)
             for i, (f, note) in enumerate(results):
                 counts[f"{cls[i]}:{['solved', 'partial', 'none'][int(st[i])]}"] += 1
+                counts[f"{cls[i]}:problems"] += 1
                 if note:
                     counts[note] += 1
+                    counts[f"{cls[i]}:{note}"] += 1
                 if f:
                     counts["false_claims"] += 1
                     failures.append(
@@ -104,7 +109,8 @@ def hierarchy_fuzz(problems, dtype, seed, pool, batch=512):
             "problems": per * len(STRUCTURES),
             "non_finite": counts["non_finite_output"],
             "false_claims": counts["false_claims"],
-            "stricter_reference": counts["stricter reference"],
+            "false_failures": counts["false failure"],
+            "false_failure_rate": counts["false failure"] / max(1, per * len(STRUCTURES)),
         }
     )
     return rows, failures, counts
@@ -219,18 +225,19 @@ def main(argv=None):
     ap.add_argument("--env-steps", type=int, default=6_400)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="print, write no results file")
+    ap.add_argument("--dtypes", default="float32,float64", help="comma-separated")
     args = ap.parse_args(argv)
     t0 = time.time()
     ctx = mp.get_context("spawn")
     with ctx.Pool(2) as pool:
         hier_rows, failures, counts = [], [], Counter()
-        for dtype in (np.float32, np.float64):
+        for dtype in [np.dtype(d).type for d in args.dtypes.split(",")]:
             r, f, c = hierarchy_fuzz(args.problems, dtype, args.seed, pool)
             hier_rows += r
             failures += [dict(x, dtype=np.dtype(dtype).name) for x in f]
             counts.update({f"{np.dtype(dtype).name}:{k}": v for k, v in c.items()})
-    ctrl_rows = controller_fuzz(args.states, args.seed)
-    env_rows = env_fuzz(args.env_steps, args.seed)
+    ctrl_rows = controller_fuzz(args.states, args.seed) if args.states else []
+    env_rows = env_fuzz(args.env_steps, args.seed) if args.env_steps else []
     payload = {
         "environment": environment(),
         "hierarchies": hier_rows,
@@ -246,7 +253,7 @@ def main(argv=None):
         "# Fuzz",
         "",
         f"{payload['environment']['device']}, {payload['environment']['date']}, "
-        f"{time.time() - t0:.0f} s. `benchmarks/fuzz.py`; tolerances: cost (lexicographic, relative) "
+        f"{time.time() - t0:.0f} s. `benchmarks/fuzz.py`; tolerances: cost (given the level above, relative) "
         f"{COST_TOL[np.float32]:g} f32 / {COST_TOL[np.float64]:g} f64, row violation "
         f"{VIOLATION_TOL[np.float32]:g} / {VIOLATION_TOL[np.float64]:g}.",
         "",
@@ -260,7 +267,8 @@ def main(argv=None):
             ("problems", "problems", "d"),
             ("non-finite outputs", "non_finite", "d"),
             ("false claims", "false_claims", "d"),
-            ("reference stricter, claim checked", "stricter_reference", "d"),
+            ("false failures", "false_failures", "d"),
+            ("false-failure rate", "false_failure_rate", ".4f"),
         ],
     )
     lines += ["", "Status by class (`dtype:class:status`: count)", ""]

@@ -1,5 +1,5 @@
-"""solve_hierarchy against a float64 Clarabel reference that freezes each level
-with explicit equalities (qpjax/testing/reference.py)."""
+"""solve_hierarchy against the textbook float64 reference (qpjax/testing/textbook.py:
+each level's optimum given what the levels above achieved, no inequality frozen)."""
 
 import jax
 import jax.numpy as jnp
@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 import qpjax
 from qpjax.testing.random_hierarchy import STRUCTURES, random_hierarchy
-from qpjax.testing.reference import reference_hierarchy
+from qpjax.testing.textbook import level_optimum, textbook_hierarchy
 
 OPTIONS = {
     "nullspace": qpjax.SolverOptions(method="nullspace", iterations=25),
@@ -49,8 +49,9 @@ def test_random_hierarchy_matches_reference(dtype, method, structure, seed):
     levels, ineq, eq = random_hierarchy(structure, seed, dtype)
     sol = solver(method)(levels, ineq, eq)
     levels64, ineq64, eq64 = _f64((levels, ineq, eq))
-    xs_ref, ok_ref = reference_hierarchy(levels64, ineq64, eq64)
-    assert all(ok_ref)
+    ref = textbook_hierarchy(levels64, ineq64, eq64)
+    assert all(o.feasible for o in ref)
+    xs_ref = [o.x for o in ref]
     cost_tol, strict_tol, feas_tol = TOL[(dtype, method)]
     assert int(sol.status) == qpjax.Status.SOLUTION_FOUND, sol.residual
     x = np.asarray(sol.x, np.float64)
@@ -123,8 +124,9 @@ def test_level_local_constraint_makes_level_2_infeasible(method, seed):
     bad = qpjax.Inequality(np.array([[1.0, 0, 0, 0], [-1.0, 0, 0, 0]]), np.array([-1.0, -1.0]))
     box = _box(n, -3.0, 3.0)
     sol = solver(method)([[t0], [t1], [t2, bad]], [box])
-    ref_xs, ref_ok = reference_hierarchy([[t0], [t1], [t2, bad]], [box])
-    assert ref_ok == [True, True, False]
+    ref = textbook_hierarchy([[t0], [t1], [t2, bad]], [box])
+    assert [o.feasible for o in ref] == [True, True, False]
+    ref_xs = [o.x for o in ref]
     assert int(sol.status) == qpjax.Status.PARTIAL_SOLUTION_FOUND
     assert int(sol.num_levels_solved) == 2
     np.testing.assert_allclose(sol.x, sol.level_x[1])
@@ -173,7 +175,7 @@ def test_weights_trade_off_within_a_level_and_not_across():
     )[0]
     np.testing.assert_allclose(same.x, expected, atol=1e-8)
     # two levels: lexicographic, whatever the weights
-    lex_ref, _ = reference_hierarchy([[qpjax.LeastSquares(A1, b1)], [qpjax.LeastSquares(A2, b2)]], eps=1e-12)
+    lex_ref = [o.x for o in textbook_hierarchy([[qpjax.LeastSquares(A1, b1)], [qpjax.LeastSquares(A2, b2)]])]
     for wa, wb in [(1.0, 1.0), (1e-3, 1e3), (1e3, 1e-3)]:
         two = f([[qpjax.LeastSquares(A1, b1, wa)], [qpjax.LeastSquares(A2, b2, wb)]])
         np.testing.assert_allclose(two.x, lex_ref[-1], atol=1e-6)
@@ -190,7 +192,7 @@ def test_priority_gaps_are_four_ordered_levels():
     assert len(levels) == 5
     assert [lv[0] for lv in levels] == [tasks[p] for p in (0, 1, 10, 50, 99)]
     sol = jax.jit(qpjax.solve_hierarchy)(levels)
-    ref, ok = reference_hierarchy([[tasks[p]] for p in (0, 1, 10, 50, 99)])
+    ref = [o.x for o in textbook_hierarchy([[tasks[p]] for p in (0, 1, 10, 50, 99)])]
     assert int(sol.num_levels_solved) == 5
     np.testing.assert_allclose(sol.x, ref[-1], atol=1e-6)
 
@@ -203,7 +205,7 @@ def test_linear_term_above_lowest_level_is_rejected():
     levels = [[qpjax.LeastSquares(np.ones((1, n)), np.ones(1))], [qpjax.Linear(np.array([1.0, -1.0]))]]
     ineq = [_box(n, -1.0, 2.0)]
     sol = jax.jit(lambda lv, iq: qpjax.solve_hierarchy(lv, iq, options=OPTIONS["nullspace"]))(levels, ineq)
-    ref, _ = reference_hierarchy(levels, ineq)
+    ref = [o.x for o in textbook_hierarchy(levels, ineq)]
     np.testing.assert_allclose(sol.x, ref[-1], atol=1e-5)
 
 
@@ -322,10 +324,12 @@ def test_gradients_match_finite_differences(method):
 
 @pytest.mark.slow
 def test_tolerance_mode_reports_convergence():
-    """Tolerance mode stops on qpax's test and reports convergence per level; too
-    few fixed iterations are reported as not converged (and not solved)."""
+    """Tolerance mode stops on qpax's test and reports convergence per level; with
+    too few fixed iterations some levels are reported not converged, and every
+    level reported solved has the reference's cost (the active-set refinement
+    can finish what one interior-point step started)."""
     levels, ineq, eq = random_hierarchy(0, 11)
-    ref, _ = reference_hierarchy(levels, ineq, eq)
+    ref = [o.x for o in textbook_hierarchy(levels, ineq, eq)]
     # 1e-8: a lower level's cost amplifies the residual error left in a higher level
     # through the active bounds (here, at 1e-6, a 2e-6 excess at level 0 moved level 1's cost by 4e-4)
     tol = jax.jit(
@@ -334,10 +338,16 @@ def test_tolerance_mode_reports_convergence():
     assert bool(np.all(tol.converged)) and int(tol.status) == qpjax.Status.SOLUTION_FOUND
     c_ref = qpjax.level_costs(levels, ref[-1])
     np.testing.assert_allclose(qpjax.level_costs(levels, tol.x), c_ref, rtol=1e-4, atol=1e-4)
-    few = jax.jit(lambda lv, iq, e: qpjax.solve_hierarchy(lv, iq, e, options=qpjax.SolverOptions(iterations=2)))(
-        levels, ineq, eq
-    )
-    assert not bool(np.all(few.converged)) and int(few.status) != qpjax.Status.SOLUTION_FOUND
+    few = jax.jit(lambda lv, iq, e: qpjax.solve_hierarchy(lv, iq, e, options=qpjax.SolverOptions(iterations=1)))
+    statuses = []
+    for seed in range(11, 19):
+        levels, ineq, eq = random_hierarchy(0, seed)
+        sol = few(levels, ineq, eq)
+        statuses.append(int(sol.status))
+        if int(sol.status) == qpjax.Status.SOLUTION_FOUND:
+            c_ref = qpjax.level_costs(levels, textbook_hierarchy(levels, ineq, eq)[-1].x)
+            np.testing.assert_allclose(qpjax.level_costs(levels, sol.x), c_ref, rtol=1e-4, atol=1e-4)
+    assert any(s != qpjax.Status.SOLUTION_FOUND for s in statuses), statuses
 
 
 @pytest.mark.slow
@@ -415,9 +425,9 @@ def test_heavily_weighted_redundant_task_against_a_box_is_solved(dtype):
         levels = [[qpjax.LeastSquares(A.astype(dtype), (A @ x_star).astype(dtype), w.astype(dtype))]]
         box = qpjax.Inequality(np.vstack([np.eye(7), -np.eye(7)]).astype(dtype), np.concatenate([u, u]).astype(dtype))
         problems.append((levels, [box]))
-        xs, ok = reference_hierarchy(levels, [box])
-        assert ok[0]
-        refs.append(np.sum(w * (A @ xs[0] - A @ x_star) ** 2))
+        ref = level_optimum(levels, 0, [box])
+        assert ref.feasible
+        refs.append(ref.cost)
     stacked = jax.tree.map(lambda *a: np.stack(a), *problems)
     sol = jax.jit(jax.vmap(lambda lv, iq: qpjax.solve_hierarchy(lv, iq)))(*stacked)
     solved = np.asarray(sol.num_levels_solved) == 1

@@ -290,7 +290,7 @@ def row_violation(G, h, x) -> jax.Array:
     return jnp.max(jnp.maximum(G @ x - h, 0.0) / (1.0 + jnp.abs(h) + jnp.abs(G) @ jnp.abs(x)), initial=0.0)
 
 
-def duality_gap(Q, q, G, h, sol: QPSolution, proximal=0.0) -> jax.Array:
+def duality_gap(Q, q, G, h, sol: QPSolution, proximal=0.0, factor: jax.Array | None = None) -> jax.Array:
     """An upper bound on ``f(x) − f*`` for the QP without equalities,
     ``f(x) = ½xᵀQx + qᵀx``, ``Q ≻ 0``, at a feasible ``x``: the Lagrangian
     duality gap for a dual ``z ≥ 0``,
@@ -310,9 +310,12 @@ def duality_gap(Q, q, G, h, sol: QPSolution, proximal=0.0) -> jax.Array:
     (the first-order change of the cost on removing it, ``ρxᵀδ`` with the
     step ``δ = Q⁻¹ρx``). Along a direction of curvature ``λ`` of ``Q₀`` the
     pull's true cost is ``½ρ²x²/λ``, which the term bounds where ``λ ≥ ρ``;
-    flatter directions count ``≈ ρx²``."""
+    flatter directions count ``≈ ρx²``.
+
+    ``factor``: the Cholesky factor of ``Q`` where the caller has it (several
+    points of one QP are judged with one factorisation)."""
     x = sol.x
-    L = linalg.cholesky(Q)
+    L = linalg.cholesky(Q) if factor is None else factor
     slack = h - G @ x
 
     def gap(z):

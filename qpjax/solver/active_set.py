@@ -1,0 +1,120 @@
+"""Active-set refinement of one level QP: the interior point's answer made exact.
+
+    minimize ½wᵀQw + qᵀw   s.t.   G w ≤ h          Q (n, n) ≻ 0,  G (p, n)
+
+For a working set ``W`` of rows held as equalities, the optimum of the QP with
+``G_W w = h_W`` and the multipliers of those rows are
+
+    w_W = G_W⁺h_W − P_W (P_W Q P_W + c (I − P_W))⁻¹ P_W (Q G_W⁺h_W + q)
+    z_W = −(G_W⁺)ᵀ (Q w_W + q)
+
+with ``P_W`` the projector onto ``null(G_W)`` and ``G_W⁺`` the pseudo-inverse
+(:mod:`qpjax.solver.nullspace`; every matrix of the size of ``Q``, no squared
+condition number). ``w_W`` solves the QP exactly when ``G w_W ≤ h`` and
+``z_W ≥ 0``. An interior point in float32 cannot take its slacks below its
+floor (:data:`qpjax.solver.ipm.FLOOR_F32`), so its answer sits ``O(1e-5)``
+inside the active bounds; this step puts it on them.
+
+:func:`refine` starts from the rows an interior point found active (and rows
+the caller requires, such as rows it held as equalities) and runs a fixed
+number of primal-dual active-set steps (Hintermüller, Ito & Kunisch, *SIAM J.
+Optim.* 13, 2002):
+
+    W ← {i ∈ W : z_i ≥ 0} ∪ {i ∉ W : G_i w > h_i}
+
+keeping the first working set whose solution is feasible with nonnegative
+multipliers. Rows held as equalities that the QP wants to leave (``z_i < 0``)
+are released this way.
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from qpjax.solver import linalg, nullspace
+
+
+class Refined(NamedTuple):
+    """``w (n,)``, ``z (p,)`` (0 off the working set), ``working (p,) bool``, and
+    ``found``: the working set's solution is feasible with ``z ≥ 0``."""
+
+    w: jax.Array
+    z: jax.Array
+    working: jax.Array
+    found: jax.Array
+
+
+def equality_qp(Q, q, G, h, working, score, rank_tolerance):
+    """``(w (n,), z (p,))``: the QP's optimum with the rows of ``working (p,) bool``
+    held as equalities (module docstring). At most ``n`` rows can be
+    independent: the ``min(p, n)`` working rows of largest ``score`` are held;
+    rows that depend on others get the least-norm share of the multipliers."""
+    p, n = G.shape
+    k = min(p, n)
+    rank = jax.lax.stop_gradient(jnp.where(working, 1.0 + jnp.abs(score), 0.0))
+    top, idx = jax.lax.top_k(rank, k)
+    held = (top > 0).astype(Q.dtype)
+    G_w, h_w = G[idx] * held[:, None], h[idx] * held
+    pinv, P = nullspace.decompose(G_w, rank_tolerance)
+    w0 = pinv @ h_w
+    c = 1.0 + jnp.trace(Q) / n
+    L = linalg.cholesky(P @ Q @ P + c * (jnp.eye(n, dtype=Q.dtype) - P))
+    w = w0 - P @ linalg.cho_solve(L, P @ (Q @ w0 + q))
+    z_w = -(pinv.T @ (Q @ w + q))
+    # dependent held rows: the multipliers are z_w + N ν for any ν; the share that
+    # is nonnegative where one exists along the null direction of the held rows
+    N = jnp.eye(k, dtype=Q.dtype) - G_w @ pinv
+    z_w = nonnegative_shift(z_w, jax.lax.stop_gradient(N @ held), held > 0) * held
+    return w, jnp.zeros((p,), Q.dtype).at[idx].add(z_w)
+
+
+def nonnegative_shift(z, nu, mask):
+    """``z + t ν`` with ``t`` chosen to bring ``min_i (z_i + t ν_i)`` over ``mask`` up to
+    0 where it can (the smallest such ``|t|``), else as close as it goes. ``ν``
+    is a null direction of the rows that ``z`` weighs (the projection of the
+    rows' 0/1 mask onto the left null space of those rows), so the shift
+    leaves ``Σ z_i G_i`` unchanged: of the multipliers of dependent rows, it
+    picks a nonnegative set along ``ν`` where there is one."""
+    scale = jnp.max(jnp.abs(nu) * mask, initial=0.0)
+    # ν is the projection of 0/1 weights: entries of order 1 where rows depend on
+    # each other, of rounding size where none do
+    scale = jnp.where(scale > jnp.sqrt(jnp.finfo(z.dtype).eps), scale, 0.0)
+    live = mask & (jnp.abs(nu) > 1e-3 * scale) & (scale > 0)
+    cand = jnp.concatenate([jnp.zeros((1,), z.dtype), jnp.where(live, -z / jnp.where(live, nu, 1.0), 0.0)])
+    low = lambda t: jnp.minimum(jnp.min(jnp.where(mask, z + t * nu, jnp.inf), initial=jnp.inf), 0.0)
+    value = jax.vmap(low)(cand)
+    best = jnp.max(value)
+    t = cand[jnp.argmin(jnp.where(value >= best, jnp.abs(cand), jnp.inf))]
+    t = jnp.where(jnp.isfinite(t) & (scale > 0), t, 0.0)
+    return z + jax.lax.stop_gradient(t) * nu
+
+
+def _feasible_rows(G, h, w):
+    """Rows violated beyond rounding (100 eps of the row's own size)."""
+    eps = 100 * jnp.finfo(w.dtype).eps
+    return G @ w - h > eps * (1.0 + jnp.abs(h) + jnp.abs(G) @ jnp.abs(w))
+
+
+def refine(Q, q, G, h, working, score, iterations: int, rank_tolerance: float) -> Refined:
+    """Primal-dual active-set steps from ``working (p,) bool`` (module docstring);
+    ``score (p,)`` ranks rows where more than ``n`` are in a working set.
+    Not differentiated: call :func:`equality_qp` on the returned working set
+    for the differentiable solution."""
+    Q, q, G, h, score = (jax.lax.stop_gradient(a) for a in (Q, q, G, h, score))
+    p, n = G.shape
+    eps = 100 * jnp.finfo(Q.dtype).eps
+
+    def step(_, carry):
+        W, best = carry
+        w, z = equality_qp(Q, q, G, h, W, score, rank_tolerance)
+        violated = _feasible_rows(G, h, w)
+        dual_bad = W & (z < -eps * (1.0 + jnp.max(jnp.abs(z), initial=0.0)))
+        ok = ~jnp.any(violated) & ~jnp.any(dual_bad) & jnp.all(jnp.isfinite(w)) & jnp.all(jnp.isfinite(z))
+        take = ok & ~best.found
+        best = Refined(*(jnp.where(take, a, b) for a, b in zip((w, z, W, ok), best)))
+        W_next = (W & (z >= 0)) | (~W & violated)
+        return jnp.where(best.found, best.working, W_next), best
+
+    none = Refined(jnp.zeros((n,), Q.dtype), jnp.zeros((p,), Q.dtype), working, jnp.bool_(False))
+    return jax.lax.fori_loop(0, iterations, step, (working, none))[1]

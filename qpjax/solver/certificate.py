@@ -1,0 +1,80 @@
+"""The certificate behind a solved level: how far its cost can be above the optimum.
+
+For the level QP as posed (its task cost alone: no proximal or regularising term),
+
+    minimize f(w) = ½wᵀQ₀w + qᵀw   s.t.   G w ≤ h,        Q₀ ⪰ 0 (possibly singular)
+
+a feasible ``w`` and any multipliers ``z ≥ 0`` bound the optimum from below
+through the Lagrangian ``L(w', z) = f(w') + zᵀ(Gw' − h)`` minimised over a box
+``B`` that contains the feasible set (the rows with one nonzero entry, in
+``x``). With ``Q = Q₀ + R`` the matrix the solver factors (``R ⪰ 0`` its
+regularisation), ``r = Q₀w + q + Gᵀz``, ``y = Q⁻¹r`` and ``v = Ry``:
+
+    L(w + d) − L(w) = yᵀQ₀d + ½dᵀQ₀d + vᵀd ≥ −½ yᵀQ₀y − Σ_j |v_j| e_j
+
+where ``e_j`` is the box's extent from ``x`` in the direction that lowers
+``v_j d_j``. Hence
+
+    f(w) − f* ≤ zᵀ(h − Gw) + ½ yᵀQ₀y + Σ_j |v_j| e_j.
+
+Along directions of curvature well above the regularisation ``v`` is
+``O(R/λ)`` of the residual; along a direction without curvature, ``v`` is the
+push of the rows on it and ``e_j`` the distance the optimum could lie away: a
+far optimum (which the regularised problem does not reach) is not certified.
+The push of the cost's own gradient ``Q₀w + q`` below its rounding (100 eps
+of its terms) counts as zero: along a direction without curvature the cost
+is constant, and its computed gradient there is rounding. The push of the
+rows, ``Gᵀz``, counts whatever its size where the extent is finite (a bound
+of ``1e12`` is a bound; ``inf`` is none), and above its rounding where the
+coordinate has no bound. The bound is taken at ``z`` and at ``z`` on its active rows only
+(an interior point's duals on rows far from their bounds add
+``z_i (h_i − G_i w)`` though they hardly move ``w``); the smaller is kept.
+"""
+
+import jax
+import jax.numpy as jnp
+
+from qpjax.solver import linalg
+
+
+def box_of_rows(G, h):
+    """``(lo (n,), hi (n,))``: the bounds on each coordinate of ``x`` given by the
+    rows ``G x ≤ h`` with exactly one nonzero entry (``±inf`` where none)."""
+    single = jnp.sum(G != 0, axis=1) == 1
+    up = single[:, None] & (G > 0)
+    down = single[:, None] & (G < 0)
+    ratio = h[:, None] / jnp.where(G != 0, G, 1.0)
+    hi = jnp.min(jnp.where(up, ratio, jnp.inf), axis=0, initial=jnp.inf)
+    lo = jnp.max(jnp.where(down, ratio, -jnp.inf), axis=0, initial=-jnp.inf)
+    return lo, hi
+
+
+def gap_bound(Q, R, L, q, G, h, w, s, z, lo, hi, x):
+    """The bound of the module docstring at the feasible point ``w`` (``x`` the
+    same point in the box's coordinates, ``s`` the slacks ``h − G w``) with
+    multipliers ``z ≥ 0``. ``Q = Q₀ + R`` and ``L`` its Cholesky factor."""
+    up = jnp.maximum(hi - x, 0.0)
+    down = jnp.maximum(x - lo, 0.0)
+    Q0 = Q - R
+    eps = 100 * jnp.finfo(w.dtype).eps
+    # the cost's own gradient: its push along a direction without curvature is
+    # rounding (the cost is constant there), counted as zero below that
+    r_cost = Q0 @ w + q
+    y_cost = linalg.cho_solve(L, r_cost)
+    v_cost = R @ y_cost
+    cost_scale = 1.0 + jnp.abs(Q0) @ jnp.abs(w) + jnp.abs(q)
+    v_cost = jnp.where(jnp.abs(v_cost) > eps * cost_scale, v_cost, 0.0)
+
+    def bound(z):
+        r_rows = G.T @ z
+        y = y_cost + linalg.cho_solve(L, r_rows)
+        v = v_cost + R @ (y - y_cost)
+        rows_scale = jnp.abs(G).T @ jnp.abs(z)
+        extent = jnp.where(v > 0, down, up)
+        # a coordinate without any bound: a push below rounding counts as none
+        counted = jnp.isfinite(extent) | (jnp.abs(v) > eps * (cost_scale + rows_scale))
+        push = jnp.where(counted, jnp.abs(v) * extent, 0.0)
+        return z @ s + 0.5 * (y @ (Q0 @ y)) + jnp.sum(push)
+
+    z = jnp.maximum(z, 0.0)
+    return jax.lax.stop_gradient(jnp.minimum(bound(z), bound(jnp.where(z >= s, z, 0.0))))
