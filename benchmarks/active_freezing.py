@@ -6,8 +6,8 @@ posture; 3 levels: position > orientation > posture; joint position and
 velocity limits; float32, 20 iterations a level) on its random states at batch
 1024, and the same with the TCP targets moved 0.5 m away (level 0 saturates
 the velocity limits). For every problem reported solved, the costs are
-compared level by level (lexicographically, 1e-3 relative) with the float64
-reference of ``qpjax/testing/reference.py``.
+judged level by level against the textbook float64 reference given the
+solution qpjax handed it (``qpjax.testing.fuzz.judge``: 1e-3 relative).
 
     python -m benchmarks.active_freezing
 """
@@ -24,8 +24,7 @@ import numpy as np
 import qpjax
 from benchmarks.common import environment, markdown_table, save, time_jax
 from qpjax.scenarios import panda_controller, panda_inputs
-from qpjax.solver.hierarchy import level_costs
-from qpjax.testing.reference import lexicographic, reference_hierarchy
+from qpjax.testing.fuzz import judge
 
 B = 1024
 
@@ -44,20 +43,10 @@ def run(levels, freeze, shift):
     sol = jax.jit(jax.vmap(lambda h: qpjax.solve_hierarchy(*h, options=c.options)))(H)
     st = np.asarray(sol.status)
     worse = 0
-    for i in np.where(st == 0)[0]:
+    for i in np.where(st != 2)[0]:
         hi = jax.tree.map(lambda a: np.asarray(a[i]), H)
-        xs, ok = reference_hierarchy(hi.levels, hi.inequalities, hi.equalities)
-        h64 = jax.tree.map(lambda a: np.asarray(a, np.float64), hi.levels)
-        if (
-            not all(ok)
-            or lexicographic(
-                np.asarray(level_costs(h64, np.asarray(sol.x[i], np.float64))),
-                np.asarray(level_costs(h64, xs[-1])),
-                1e-3,
-            )
-            > 0
-        ):
-            worse += 1
+        x, k, lx = np.asarray(sol.x[i]), int(sol.num_levels_solved[i]), np.asarray(sol.level_x[i])
+        worse += bool(judge(hi.levels, hi.inequalities, hi.equalities, np.float32, x, k, lx))
     row = dict(
         controller=f"{levels}{' far targets' if shift else ''}",
         freeze_active=freeze,
@@ -81,8 +70,8 @@ def main(argv=None):
         "# Freezing strongly active rows",
         "",
         f"{env['device']}, {env['date']}; `benchmarks/active_freezing.py`, batch {B}, float32. "
-        "`solved but worse`: reported SOLUTION_FOUND with a level cost more than 1e-3 (relative) above the "
-        "float64 reference, lexicographically.",
+        "`solved but worse`: a level reported solved whose cost is more than 1e-3 (relative) above the "
+        "textbook float64 optimum given the level above, or that violates a row.",
         "",
     ]
     lines += markdown_table(

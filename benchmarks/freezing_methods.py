@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 import qpjax  # noqa: E402
 from qpjax.solver.qp import solve_qp  # noqa: E402
 from qpjax.testing.random_hierarchy import STRUCTURES, random_hierarchy  # noqa: E402
-from qpjax.testing.reference import reference_hierarchy  # noqa: E402
+from qpjax.testing.textbook import textbook_hierarchy  # noqa: E402
 
 
 def equality_freezing(levels, ineq, eq, iterations=25):
@@ -87,7 +87,7 @@ def accuracy(method, dtype, seeds):
                 bad += 1
                 continue
             l64 = jax.tree.map(lambda a: np.asarray(a, np.float64), (levels, ineq, eq))
-            xs_ref, _ = reference_hierarchy(*l64)
+            xs_ref = [o.x for o in textbook_hierarchy(*l64)]
             c = np.asarray(qpjax.level_costs(l64[0], x_all[k]))
             c_ref = np.asarray(qpjax.level_costs(l64[0], xs_ref[-1]))
             cost_err.append(np.max(np.abs(c - c_ref) / (1 + np.abs(c_ref))))

@@ -11,7 +11,7 @@ from mujoco import mjx
 import qpjax
 from qpjax import constraints as C
 from qpjax import tasks as T
-from qpjax.testing.reference import reference_hierarchy, solve_qp64
+from qpjax.testing.textbook import level_optimum, textbook_hierarchy
 
 
 def random_pose(rng):
@@ -109,11 +109,11 @@ def test_feasible_wrench_and_least_thrust(rov):
         assert int(cmd.status) == qpjax.Status.SOLUTION_FOUND
         f = np.asarray(cmd.joint_force)
         np.testing.assert_allclose(B @ f, F, atol=1e-6)
-        # least thrust: min ||f||^2 s.t. B f = F, limits (float64 Clarabel)
-        G = np.vstack([np.eye(8), -np.eye(8)])
-        ref, ok = solve_qp64(2 * np.eye(8), np.zeros(8), G, np.concatenate([hi, -lo]), B, F)
-        assert ok
-        np.testing.assert_allclose(f, ref, atol=1e-5)
+        # least thrust: min ||f||^2 s.t. B f = F, limits (float64 Clarabel, quadprog, DAQP)
+        box = qpjax.Inequality(np.vstack([np.eye(8), -np.eye(8)]), np.concatenate([hi, -lo]))
+        ref = level_optimum([[qpjax.LeastSquares(np.eye(8), np.zeros(8))]], 0, [box], [qpjax.Equality(B, F)])
+        assert ref.feasible
+        np.testing.assert_allclose(f, ref.x, atol=1e-5)
 
 
 @pytest.mark.slow
@@ -149,10 +149,10 @@ def test_saturation_priorities_underwater(rov):
         [qpjax.LeastSquares(np.eye(8), np.zeros(8), 1e-3)],
     ]
     box = qpjax.Inequality(np.vstack([np.eye(8), -np.eye(8)]), np.concatenate([hi, -lo]))
-    xs, ok = reference_hierarchy(levels, [box])
-    assert all(ok)
+    ref = textbook_hierarchy(levels, [box])
+    assert all(o.feasible for o in ref)
     np.testing.assert_allclose(
-        qpjax.level_costs(levels, f)[:2], qpjax.level_costs(levels, xs[-1])[:2], rtol=1e-4, atol=1e-4
+        qpjax.level_costs(levels, f)[:2], qpjax.level_costs(levels, ref[-1].x)[:2], rtol=1e-4, atol=1e-4
     )
     # unreachable: a NaN wrench target gives the safe command, not NaN
     p["motion"] = p["motion"]._replace(target=jnp.full(6, jnp.nan))

@@ -1,7 +1,7 @@
 """Models and states as users find them: a continuous joint, position servos, the
 implicit integrator and a mesh (``servo_arm``), saturated levels, float32
 gradients at active bounds. References: MuJoCo's C functions, the float64
-hierarchy of ``qpjax/testing/reference.py``, float64 gradients checked by central
+textbook hierarchy of ``qpjax/testing/textbook.py``, float64 gradients checked by central
 finite differences."""
 
 import jax
@@ -15,7 +15,7 @@ from qpjax import constraints as C
 from qpjax import models
 from qpjax import tasks as T
 from qpjax.solver.hierarchy import level_costs
-from qpjax.testing.reference import lexicographic, reference_hierarchy
+from qpjax.testing.fuzz import judge
 
 F32 = jnp.float32
 
@@ -31,23 +31,23 @@ def _c_jac(m, q, site):
 
 
 def _check_against_reference(H, sol, tol, i):
-    """The solved levels of problem ``i`` against the float64 reference: same
-    costs level by level (lexicographic, ``tol``) and no constraint violated."""
+    """The solved levels of problem ``i`` against the textbook float64 reference,
+    each given the solution qpjax handed it (``qpjax.testing.fuzz.judge``: cost
+    within ``tol``, no row violated)."""
     hi = jax.tree.map(lambda a: np.asarray(a[i]), H)
-    xs, ok = reference_hierarchy(hi.levels, hi.inequalities, hi.equalities)
-    k = int(sol.num_levels_solved[i])
-    assert all(ok[:k]), f"problem {i}: qpjax solved {k} levels, the reference {ok}"
-    if k == 0:
-        return
-    h64 = jax.tree.map(lambda a: np.asarray(a, np.float64), hi)
-    x = np.asarray(sol.x[i], np.float64)
-    cq = np.asarray(level_costs(h64.levels[:k], x))
-    cr = np.asarray(level_costs(h64.levels[:k], xs[k - 1]))
-    assert lexicographic(cq, cr, tol) <= 0, f"problem {i}: level costs {cq}, reference {cr}"
-    for t in h64.inequalities:
-        h = np.where(np.isposinf(t.h), np.inf, t.h)
-        viol = np.max(t.G @ x - h, initial=-np.inf)
-        assert viol <= 1e-3 * (1 + np.max(np.abs(t.h[np.isfinite(t.h)]), initial=0)), f"problem {i}: violation {viol}"
+    dtype = np.asarray(hi.levels[0][0].A).dtype.type
+    fails = judge(
+        hi.levels,
+        hi.inequalities,
+        hi.equalities,
+        dtype,
+        np.asarray(sol.x[i]),
+        int(sol.num_levels_solved[i]),
+        np.asarray(sol.level_x[i]),
+        cost_tol=tol,
+        violation_tol=1e-3,
+    )
+    assert not fails, f"problem {i}: {fails}"
 
 
 # --- servo_arm: the model as users find it -----------------------------------------------------------

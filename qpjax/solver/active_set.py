@@ -15,16 +15,14 @@ condition number). ``w_W`` solves the QP exactly when ``G w_W ≤ h`` and
 floor (:data:`qpjax.solver.ipm.FLOOR_F32`), so its answer sits ``O(1e-5)``
 inside the active bounds; this step puts it on them.
 
-:func:`refine` starts from the rows an interior point found active (and rows
-the caller requires, such as rows it held as equalities) and runs a fixed
-number of primal-dual active-set steps (Hintermüller, Ito & Kunisch, *SIAM J.
-Optim.* 13, 2002):
-
-    W ← {i ∈ W : z_i ≥ 0} ∪ {i ∉ W : G_i w > h_i}
-
-keeping the first working set whose solution is feasible with nonnegative
-multipliers. Rows held as equalities that the QP wants to leave (``z_i < 0``)
-are released this way.
+:func:`refine` is the primal active-set method (Nocedal & Wright, *Numerical
+Optimization*, Alg. 16.3) from a feasible point, in a fixed number of steps:
+from the working set's optimum, release the first row whose multiplier is
+negative (Bland's rule, against cycling at degenerate vertices); otherwise
+move towards it as far as the other rows allow and add the first row that
+blocks. Every iterate is feasible; the first working set whose
+optimum has nonnegative multipliers is the QP's solution. Rows held as
+equalities that the QP wants to leave are released this way.
 """
 
 from typing import NamedTuple
@@ -52,6 +50,8 @@ def equality_qp(Q, q, G, h, working, score, rank_tolerance):
     rows that depend on others get the least-norm share of the multipliers."""
     p, n = G.shape
     k = min(p, n)
+    # a zero row (one the equalities hold constant) is no row of the working set
+    working = working & jax.lax.stop_gradient(jnp.any(G != 0, axis=1))
     rank = jax.lax.stop_gradient(jnp.where(working, 1.0 + jnp.abs(score), 0.0))
     top, idx = jax.lax.top_k(rank, k)
     held = (top > 0).astype(Q.dtype)
@@ -65,21 +65,24 @@ def equality_qp(Q, q, G, h, working, score, rank_tolerance):
     # dependent held rows: the multipliers are z_w + N ν for any ν; the share that
     # is nonnegative where one exists along the null direction of the held rows
     N = jnp.eye(k, dtype=Q.dtype) - G_w @ pinv
-    z_w = nonnegative_shift(z_w, jax.lax.stop_gradient(N @ held), held > 0) * held
+    z_w = nonnegative_shift(z_w, jax.lax.stop_gradient(N @ held), held > 0, G_w) * held
     return w, jnp.zeros((p,), Q.dtype).at[idx].add(z_w)
 
 
-def nonnegative_shift(z, nu, mask):
+def nonnegative_shift(z, nu, mask, rows):
     """``z + t ν`` with ``t`` chosen to bring ``min_i (z_i + t ν_i)`` over ``mask`` up to
     0 where it can (the smallest such ``|t|``), else as close as it goes. ``ν``
-    is a null direction of the rows that ``z`` weighs (the projection of the
-    rows' 0/1 mask onto the left null space of those rows), so the shift
-    leaves ``Σ z_i G_i`` unchanged: of the multipliers of dependent rows, it
-    picks a nonnegative set along ``ν`` where there is one."""
+    is a null direction of ``rows`` (the projection of the rows' 0/1 mask onto
+    their left null space), so the shift leaves ``rowsᵀz`` unchanged: of the
+    multipliers of dependent rows, it picks a nonnegative set along ``ν`` where
+    there is one. Rows that the rank tolerance counts as dependent but are not
+    quite (``‖rowsᵀν‖`` above rounding) keep ``t = 0`` where the shift would
+    move ``rowsᵀz`` by more than ``√eps`` of ``z``'s size."""
+    eps = jnp.finfo(z.dtype).eps
     scale = jnp.max(jnp.abs(nu) * mask, initial=0.0)
     # ν is the projection of 0/1 weights: entries of order 1 where rows depend on
     # each other, of rounding size where none do
-    scale = jnp.where(scale > jnp.sqrt(jnp.finfo(z.dtype).eps), scale, 0.0)
+    scale = jnp.where(scale > jnp.sqrt(eps), scale, 0.0)
     live = mask & (jnp.abs(nu) > 1e-3 * scale) & (scale > 0)
     cand = jnp.concatenate([jnp.zeros((1,), z.dtype), jnp.where(live, -z / jnp.where(live, nu, 1.0), 0.0)])
     low = lambda t: jnp.minimum(jnp.min(jnp.where(mask, z + t * nu, jnp.inf), initial=jnp.inf), 0.0)
@@ -87,34 +90,49 @@ def nonnegative_shift(z, nu, mask):
     best = jnp.max(value)
     t = cand[jnp.argmin(jnp.where(value >= best, jnp.abs(cand), jnp.inf))]
     t = jnp.where(jnp.isfinite(t) & (scale > 0), t, 0.0)
+    moved = jnp.max(jnp.abs(rows.T @ (t * nu)), initial=0.0)
+    t = jnp.where(moved <= jnp.sqrt(eps) * (1.0 + jnp.max(jnp.abs(z) * mask, initial=0.0)), t, 0.0)
     return z + jax.lax.stop_gradient(t) * nu
 
 
-def _feasible_rows(G, h, w):
-    """Rows violated beyond rounding (100 eps of the row's own size)."""
-    eps = 100 * jnp.finfo(w.dtype).eps
-    return G @ w - h > eps * (1.0 + jnp.abs(h) + jnp.abs(G) @ jnp.abs(w))
-
-
-def refine(Q, q, G, h, working, score, iterations: int, rank_tolerance: float) -> Refined:
-    """Primal-dual active-set steps from ``working (p,) bool`` (module docstring);
-    ``score (p,)`` ranks rows where more than ``n`` are in a working set.
-    Not differentiated: call :func:`equality_qp` on the returned working set
-    for the differentiable solution."""
-    Q, q, G, h, score = (jax.lax.stop_gradient(a) for a in (Q, q, G, h, score))
+def refine(Q, q, G, h, w0, working, score, iterations: int, rank_tolerance: float) -> Refined:
+    """Primal active-set steps (module docstring) from the feasible point ``w0``
+    whose rows ``working (p,) bool`` are on their bounds; ``score (p,)`` ranks
+    rows where more than ``n`` are in the working set. Not differentiated: call
+    :func:`equality_qp` on the returned working set for the differentiable
+    solution."""
+    Q, q, G, h, w0, score = (jax.lax.stop_gradient(a) for a in (Q, q, G, h, w0, score))
     p, n = G.shape
     eps = 100 * jnp.finfo(Q.dtype).eps
+    tiny = jnp.finfo(Q.dtype).tiny
 
     def step(_, carry):
-        W, best = carry
-        w, z = equality_qp(Q, q, G, h, W, score, rank_tolerance)
-        violated = _feasible_rows(G, h, w)
-        dual_bad = W & (z < -eps * (1.0 + jnp.max(jnp.abs(z), initial=0.0)))
-        ok = ~jnp.any(violated) & ~jnp.any(dual_bad) & jnp.all(jnp.isfinite(w)) & jnp.all(jnp.isfinite(z))
-        take = ok & ~best.found
-        best = Refined(*(jnp.where(take, a, b) for a, b in zip((w, z, W, ok), best)))
-        W_next = (W & (z >= 0)) | (~W & violated)
-        return jnp.where(best.found, best.working, W_next), best
+        w, W, best = carry
+        w_eq, z = equality_qp(Q, q, G, h, W, score, rank_tolerance)
+        d = w_eq - w
+        size = 1.0 + jnp.max(jnp.abs(w), initial=0.0) + jnp.max(jnp.abs(w_eq), initial=0.0)
+        at_optimum = jnp.max(jnp.abs(d), initial=0.0) <= jnp.sqrt(eps) * size
+        negative = W & (z < -eps * (1.0 + jnp.max(jnp.abs(z), initial=0.0)))
+        slack = jnp.maximum(h - G @ w, 0.0)
+        Gd = G @ d
+        ratio = jnp.where(
+            ~W & (Gd > eps * (jnp.abs(G) @ jnp.abs(d)) + tiny), slack / jnp.where(Gd > 0, Gd, 1.0), jnp.inf
+        )
+        block = jnp.argmin(ratio)
+        alpha = jnp.clip(jnp.min(ratio, initial=jnp.inf), 0.0, 1.0)
+        moved = w + alpha * d
+        W_moved = W | ((alpha < 1.0) & (jnp.arange(p) == block))
+        found = at_optimum & ~jnp.any(negative) & jnp.all(jnp.isfinite(w_eq)) & jnp.all(jnp.isfinite(z))
+        take = found & ~best.found
+        best = Refined(*(jnp.where(take, a, b) for a, b in zip((w_eq, z, W, found), best)))
+        # at the working set's optimum: release the rows the cost wants to leave; else step
+        # one row at a time, the first negative one (Bland's rule: at a degenerate
+        # vertex the most negative multiplier's row can be the next to block)
+        release = jnp.arange(p) == jnp.argmax(negative)
+        w = jnp.where(at_optimum, w, moved)
+        W = jnp.where(at_optimum, W & ~(negative & release), W_moved)
+        w = jnp.where(jnp.all(jnp.isfinite(w)), w, w0)
+        return w, jnp.where(best.found, best.working, W), best
 
-    none = Refined(jnp.zeros((n,), Q.dtype), jnp.zeros((p,), Q.dtype), working, jnp.bool_(False))
-    return jax.lax.fori_loop(0, iterations, step, (working, none))[1]
+    none = Refined(w0, jnp.zeros((p,), Q.dtype), working, jnp.bool_(False))
+    return jax.lax.fori_loop(0, iterations, step, (w0, working, none))[2]

@@ -45,7 +45,7 @@ from qpjax.solver.options import SolverOptions
 from qpjax.solver.qp import QPSolution, duality_gap, kkt_residual, row_violation, solve_qp
 
 # primal-dual active-set steps from the interior point's active rows
-REFINE_ITERATIONS = 3
+REFINE_ITERATIONS = 8
 
 
 class Level(NamedTuple):
@@ -290,18 +290,18 @@ def solve_level_nullspace(opts: SolverOptions, lv: Level, task_rows, held, glob_
         Kc, pinv_Kc = jax.lax.stop_gradient(K), jax.lax.stop_gradient(pinv_K)
         z_held = -(pinv_Kc.T @ v)
         N = jnp.eye(Kc.shape[0], dtype=dtype) - Kc @ pinv_Kc  # null directions of dependent held rows
-        z_held = active_set.nonnegative_shift(z_held, N @ chosen, chosen > 0)
+        z_held = active_set.nonnegative_shift(z_held, N @ chosen, chosen > 0, Kc)
         z_ipm = z_ipm.at[idx].add(z_held * k_scale * chosen)
     tiny = 1e2 * jnp.finfo(dtype).eps
     working = (sol.z > sol.s) & (sol.z > tiny)
-    if held is not None:
-        working = working.at[idx].set(working[idx] | (chosen > 0))
+    if held is not None:  # the held rows, but for those the level wants to leave
+        working = working.at[idx].set(working[idx] | ((chosen > 0) & (z_held >= 0)))
 
     # 2. active-set refinement of the problem as posed
     found = jnp.bool_(False)
     x_ref, z_ref = x_ipm, z_ipm
     if G_x.shape[0] > 0:
-        ref = active_set.refine(Q_E, q_E, G_E, h_E, working, z_ipm, REFINE_ITERATIONS, opts.rank_tolerance)
+        ref = active_set.refine(Q_E, q_E, G_E, h_E, x_ipm - x_E, working, z_ipm, REFINE_ITERATIONS, opts.rank_tolerance)
         found = ref.found
         # differentiable at the working set found (an unconstrained solve where none was)
         W = jax.lax.stop_gradient(jnp.where(found, ref.working, False))

@@ -163,6 +163,8 @@ EQ_RTOL = {np.float32: 1e-4, np.float64: 1e-8}  # the handed point meets the equ
 # singular values of the held rows below this (relative) are the data's rounding: a row that
 # depends on others in exact arithmetic is 1e-8 off in float32 data, and pins no direction
 RANK_RTOL = {np.float32: 1e-6, np.float64: 1e-10}
+# a point handed down in float32 meets the equalities to ~1e-6: projected onto them it meets the rows to this
+FEAS_RTOL = {np.float32: 1e-6, np.float64: 1e-7}
 # and likewise of a level's weighted cost rows: their curvature below this is the data's rounding
 COST_RANK_RTOL = {np.float32: 1e-6, np.float64: 0.0}
 
@@ -209,7 +211,7 @@ def judge(levels, ineq, eq, dtype, x, num_levels_solved, level_x, cost_tol=None,
             judged = _judged(levels, j, dtype)
             ref = level_optimum(judged, j, ineq, eq, handed, **tol)
             if not ref.feasible:  # a set without interior, emptied by the handed point's rounding
-                ref = level_optimum(judged, j, ineq, eq, handed, relax_at=lx[j], **tol)
+                ref = level_optimum(judged, j, ineq, eq, handed, relax_at=lx[j], feas_rtol=FEAS_RTOL[dtype], **tol)
         except Exception as e:  # noqa: BLE001  (a reference failure is reported, not raised)
             fails.append(f"level {j}: reference error {type(e).__name__}: {e}")
             continue

@@ -162,8 +162,8 @@ def _reduced_cost(level: Level, x_p: np.ndarray, N: np.ndarray) -> tuple[np.ndar
     return (P + P.T) / 2, q
 
 
-def _satisfies(G: np.ndarray, h: np.ndarray, x: np.ndarray) -> bool:
-    tol = FEAS_RTOL * (1 + np.abs(h) + np.abs(G) @ np.abs(x))
+def _satisfies(G: np.ndarray, h: np.ndarray, x: np.ndarray, rtol: float = FEAS_RTOL) -> bool:
+    tol = rtol * (1 + np.abs(h) + np.abs(G) @ np.abs(x))
     return bool(np.all(np.isfinite(x)) and np.all(G @ x - h <= tol))
 
 
@@ -260,6 +260,7 @@ def level_optimum(
     rank_rtol: float = 1e-10,
     eq_rtol: float = EQ_RTOL,
     relax_at: ArrayLike | None = None,
+    feas_rtol: float = FEAS_RTOL,
 ) -> LevelOptimum:
     """The optimum of level ``k`` of the hierarchy, the levels above frozen at ``handed``.
 
@@ -269,7 +270,8 @@ def level_optimum(
     inherit that). ``relax_at``: a point at which every inequality row is relaxed
     to hold (the tested solver's own answer, whose violations are judged apart):
     where the rows leave a set without interior, a handed point that is off
-    by rounding can leave it empty.
+    by rounding can leave it empty. ``feas_rtol``: a candidate's allowed
+    violation of each row (relative, as ``FEAS_RTOL``).
     """
     levels = _as_levels(levels)
     n = _dimension([t for lv in levels for t in lv] + list(inequalities) + list(equalities))
@@ -285,9 +287,10 @@ def level_optimum(
     solved = (np.linalg.norm(Gr, axis=1) > rank_rtol * np.linalg.norm(G, axis=1)) & np.isfinite(r)
     ys = _candidates(*_reduced_cost(levels[k], x_p, N), Gr[solved], r[solved], scale[solved])
     xs = [x_p + N @ y for y in ys]
-    if handed is not None:
-        xs.append(x_p + N @ (N.T @ (handed - x_p)))
-    feasible = [x for x in xs if _satisfies(G, h, x)]
+    for point in (handed, None if relax_at is None else _f64(relax_at)):
+        if point is not None:  # the point projected onto the equalities
+            xs.append(x_p + N @ (N.T @ (point - x_p)))
+    feasible = [x for x in xs if _satisfies(G, h, x, feas_rtol)]
     if not feasible:
         return LevelOptimum(x_p, level_cost(levels[k], x_p), False)
     best = min(feasible, key=lambda x: level_cost(levels[k], x))
