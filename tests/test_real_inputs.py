@@ -14,7 +14,6 @@ import qpjax
 from qpjax import constraints as C
 from qpjax import models
 from qpjax import tasks as T
-from qpjax.solver.hierarchy import level_costs
 from qpjax.testing.fuzz import judge
 
 F32 = jnp.float32

@@ -63,9 +63,7 @@ def test_switching_equals_rebuilding_with_one_compilation(dtype):
             target=jnp.asarray(np.array(tips) + scale * offsets, dtype),
             selection=jnp.broadcast_to(jnp.asarray([1.0, 1.0, 0.0], dtype), (B, 3)),
         )
-        p_case["posture"] = p["posture"]._replace(
-            target=jnp.broadcast_to(jnp.asarray([0.5, -0.5, 0.5], dtype), (B, 3))
-        )
+        p_case["posture"] = p["posture"]._replace(target=jnp.broadcast_to(jnp.asarray([0.5, -0.5, 0.5], dtype), (B, 3)))
         both = solve(p_case, data)
         switched = solve(dict(p_case, **{name: p_case[name]._replace(active=off)}), data)
         rebuilt, _ = build(with_posture=name != "posture", with_velocity=name != "velocity")
