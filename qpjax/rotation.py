@@ -35,9 +35,22 @@ def log(R: jax.Array) -> jax.Array:
     return scale * v
 
 
+# a quaternion shorter than this is no rotation (a zero or unset target)
+MIN_QUATERNION_NORM = 1e-6
+
+
+def quaternion_valid(q: jax.Array) -> jax.Array:
+    """Whether ``q`` is a quaternion (finite, norm above ``MIN_QUATERNION_NORM``)."""
+    return jnp.all(jnp.isfinite(q)) & (jnp.sum(q * q) > MIN_QUATERNION_NORM**2)
+
+
 def quaternion_to_matrix(q: jax.Array) -> jax.Array:
-    """Unit quaternion ``[w, x, y, z]`` (MuJoCo's order; normalized here) → ``(3, 3)``."""
-    q = q / jnp.maximum(jnp.linalg.norm(q), 1e-12)
+    """Quaternion ``[w, x, y, z]`` (MuJoCo's order; normalized here) → ``(3, 3)``.
+    One that is not :func:`quaternion_valid` gives the identity, with a zero
+    gradient (callers flag it: it is no target)."""
+    valid = quaternion_valid(q)
+    q = jnp.where(valid, q, jnp.asarray([1.0, 0.0, 0.0, 0.0], q.dtype))
+    q = q / jnp.sqrt(jnp.sum(q * q))
     w, x, y, z = q[0], q[1], q[2], q[3]
     return jnp.array(
         [

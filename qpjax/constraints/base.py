@@ -16,6 +16,20 @@ class ConstraintRows(NamedTuple):
     h: jax.Array  # (p,)
 
 
+class CommandLimits(NamedTuple):
+    """A physical limit that a constraint stands for, on the command in its own
+    units: ``lower ≤ value[idx] + offset ≤ upper`` for the command's ``variable``
+    (``offset``: e.g. the bias force that a joint force limit leaves room for).
+    The controller checks it on the command to ``1e-3`` of the limit in float32
+    (``1e-6`` in float64): a command beyond it is never ``SOLUTION_FOUND``."""
+
+    variable: str
+    idx: Any  # static index array into the variable's block
+    lower: jax.Array
+    upper: jax.Array
+    offset: Any = 0.0
+
+
 class Constraint:
     variables: tuple[str, ...] = (JOINT_VELOCITY,)
 
@@ -27,6 +41,11 @@ class Constraint:
 
     def rows(self, params: Any, state: State) -> ConstraintRows:
         raise NotImplementedError
+
+    def command_limits(self, params: Any, state: State) -> CommandLimits | None:
+        """The physical limit the rows stand for, checked on the command in its own
+        units (:class:`CommandLimits`); None where the rows are no such box."""
+        return None
 
     def __repr__(self):
         fields = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.startswith("_"))

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from qpjax.constraints.base import Constraint, ConstraintRows
+from qpjax.constraints.base import CommandLimits, Constraint, ConstraintRows
 from qpjax.context import BuildContext, State
 from qpjax.errors import ModelError
 from qpjax.params import params_type
@@ -173,6 +173,9 @@ class JointVelocityConstraint(_JointConstraint):
     def rows(self, params, state):
         return self._box(JOINT_VELOCITY, params.maximum, params.maximum, state.kin.q.dtype)
 
+    def command_limits(self, params, state):
+        return CommandLimits(JOINT_VELOCITY, self._idx, -params.maximum, params.maximum)
+
 
 class JointAccelerationConstraint(_JointConstraint):
     """``|v − q̇| ≤ dt a_max``."""
@@ -204,3 +207,6 @@ class JointForceConstraint(_JointConstraint):
     def rows(self, params, state):
         b = state.kin.bias[self._idx]
         return self._box(JOINT_FORCE, params.upper - b, b - params.lower, b.dtype)
+
+    def command_limits(self, params, state):
+        return CommandLimits(JOINT_FORCE, self._idx, params.lower, params.upper, state.kin.bias[self._idx])

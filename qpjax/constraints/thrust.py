@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from qpjax.constraints.base import Constraint, ConstraintRows
+from qpjax.constraints.base import CommandLimits, Constraint, ConstraintRows
 from qpjax.errors import ModelError
 from qpjax.params import params_type
 from qpjax.variables import JOINT_FORCE
@@ -50,6 +50,9 @@ class ThrustLimitConstraint(Constraint):
         return ConstraintRows(
             {JOINT_FORCE: jnp.concatenate([eye, -eye])}, jnp.concatenate([params.upper, -params.lower])
         )
+
+    def command_limits(self, params, state):
+        return CommandLimits(JOINT_FORCE, np.arange(state.kin.B.shape[1]), params.lower, params.upper)
 
 
 class ThrustRateConstraint(Constraint):

@@ -45,10 +45,18 @@ from qpjax.variables import JOINT_FORCE, Variables
 
 
 class AUVCommand(NamedTuple):
+    """Per vehicle (leading batch axes under vmap). ``task_error``: what each level
+    achieved, the residual norm of its rows in their own units (a wrench task:
+    the wrench it could not give, N and N·m). ``uncertified``: no level is
+    certified (``NO_SOLUTION``) and the thrusts are level 0's iterate, within
+    every limit; False with zero thrust."""
+
     joint_force: jax.Array  # (nt,) thruster commands
     status: jax.Array
     num_levels_solved: jax.Array
     level_solved: jax.Array
+    task_error: jax.Array  # (L,)
+    uncertified: jax.Array  # bool
 
 
 class AUVController(ControllerBase):
@@ -118,9 +126,11 @@ class BuiltAUVController(BuiltController):
         )
 
     def _lower(self, params: dict, data: mjx.Data):
+        params, data, valid, state_ok = self._safe_inputs(params, data)
         kin = self.kinematics(data)
-        params = self._params(params, kin.B.dtype)
-        return kin, lower(self.spec, self.variables, params, VehicleState(kin, self.ctx.dt))
+        state = VehicleState(kin, self.ctx.dt)
+        valid = {name: ok & state_ok for name, ok in valid.items()}
+        return kin, lower(self.spec, self.variables, params, state, valid=valid), params, state, state_ok
 
     @full_precision
     def hierarchy(self, params: dict, data: mjx.Data) -> LoweredHierarchy:
@@ -131,7 +141,7 @@ class BuiltAUVController(BuiltController):
     @full_precision
     def solve(self, params: dict, data: mjx.Data) -> AUVCommand:
         """One allocation for one vehicle; pure (jit, vmap and grad it)."""
-        kin, h = self._lower(params, data)
+        kin, h, params, state, state_ok = self._lower(params, data)
         sol = solve_hierarchy(
             h.levels,
             h.inequalities,
@@ -139,8 +149,13 @@ class BuiltAUVController(BuiltController):
             options=self.options,
             fallback=jnp.zeros((self.variables.n,), kin.B.dtype),
         )
-        f = jnp.where(sol.status != Status.NO_SOLUTION, self.variables.get(sol.x, JOINT_FORCE), 0.0)
-        return AUVCommand(f, sol.status, sol.num_levels_solved, sol.level_solved)
+        within = self._within_limits(params, state, sol.x) & state_ok
+        status = jnp.where(within, sol.status, Status.NO_SOLUTION).astype(sol.status.dtype)
+        uncertified = sol.uncertified & within
+        f = self.variables.get(sol.x, JOINT_FORCE)
+        f = jnp.where(((status != Status.NO_SOLUTION) | uncertified) & jnp.isfinite(f), f, 0.0)
+        solved = jnp.where(within, sol.num_levels_solved, 0)
+        return AUVCommand(f, status, solved, sol.level_solved & within, sol.task_error, uncertified)
 
     def apply(self, data: mjx.Data, cmd: AUVCommand) -> mjx.Data:
         """``data`` with the thrusters' ``ctrl`` set to the command."""

@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from qpjax import rotation
 from qpjax.constraints.base import Constraint
 from qpjax.errors import ConfigurationError, ShapeError
 from qpjax.solver.hierarchy import levels_by_priority
@@ -175,6 +176,53 @@ class BuiltController:
         check_params(self._defaults, params)
         return jax.tree.map(lambda a: jnp.asarray(a, dtype), params)
 
+    def _safe_inputs(self, params: dict, data: mjx.Data) -> tuple[dict, mjx.Data, dict, jax.Array]:
+        """``(params, data, params_finite, state_finite)``: every non-finite entry of
+        ``params`` replaced by its default, a non-finite ``qpos``/``qvel`` by
+        ``qpos0`` and zero velocity (and a quaternion target of norm below
+        :data:`qpjax.rotation.MIN_QUATERNION_NORM` likewise), before anything
+        is computed from them (a NaN
+        seen by the kinematics or a rotation makes every gradient through it NaN,
+        also where the command does not use it). ``params_finite`` says, per
+        element, whether its params were finite; the lowering marks those
+        elements' rows invalid, so the status is as if the NaN had been seen."""
+        dtype = data.qpos.dtype
+        params = self._params(params, dtype)
+        defaults = as_arrays(self._defaults, dtype)
+        finite, safe = {}, {}
+        for name, p in params.items():
+            ok = jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in jax.tree.leaves(p)]))
+            p = jax.tree.map(lambda a, d: jnp.where(jnp.isfinite(a), a, d), p, defaults[name])
+            for field in getattr(type(p), "quaternion_fields", ()):  # a zero quaternion is no rotation
+                q_ok = rotation.quaternion_valid(getattr(p, field))
+                ok &= q_ok
+                p = p._replace(**{field: jnp.where(q_ok, getattr(p, field), getattr(defaults[name], field))})
+            finite[name], safe[name] = ok, p
+        params = safe
+        state_ok = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+        qpos0 = jnp.asarray(self.model.qpos0, dtype)
+        data = data.replace(
+            qpos=jnp.where(state_ok, data.qpos, qpos0), qvel=jnp.where(state_ok, data.qvel, jnp.zeros_like(data.qvel))
+        )
+        return params, data, finite, state_ok
+
+    def _within_limits(self, params: dict, state, x: jax.Array) -> jax.Array:
+        """Whether the command ``x`` meets every active constraint's
+        :class:`~qpjax.constraints.base.CommandLimits` in its own units, to
+        ``1e-3`` of the limit in float32 (``1e-6`` in float64)."""
+        tol = 1e-3 if jnp.finfo(x.dtype).bits <= 32 else 1e-6
+        ok = jnp.bool_(True)
+        for name, c in self.spec.constraints.items():
+            lim = c.command_limits(params[name], state)
+            if lim is None or lim.variable not in self.variables:
+                continue
+            value = self.variables.get(x, lim.variable)[np.asarray(lim.idx)] + lim.offset
+            size = lambda a: jnp.where(jnp.isfinite(a), jnp.abs(a), 0.0)
+            margin = tol * jnp.maximum(size(lim.lower), size(lim.upper)) + jnp.finfo(x.dtype).tiny
+            beyond = (value > lim.upper + margin) | (value < lim.lower - margin)
+            ok &= (jnp.asarray(params[name].active) <= 0) | ~jnp.any(beyond)
+        return ok
+
 
 def used_variables(spec: ControllerSpec, order: tuple[str, ...]) -> tuple[str, ...]:
     used = {v for e in spec.tasks.values() for v in e.task.variables}
@@ -229,23 +277,29 @@ class LoweredHierarchy(NamedTuple):
     equalities: tuple
 
 
-def lower(spec: ControllerSpec, variables: Variables, params: dict, state, equalities=()) -> LoweredHierarchy:
+def lower(
+    spec: ControllerSpec, variables: Variables, params: dict, state, equalities=(), valid: dict | None = None
+) -> LoweredHierarchy:
     """Lower every task and constraint to hierarchy terms over the stacked variables.
 
     An element whose ``params.active`` is 0 contributes no rows: a task's rows
     become ``0 · x ≈ 0`` (no cost, nothing frozen for the levels below), a
     constraint's ``0 · x ≤ +inf`` (no constraint); a level left with no active
     task is then solved by the levels above's answer. The flag is traced, so
-    switching an element on or off never recompiles."""
+    switching an element on or off never recompiles. ``valid``: per element,
+    whether its inputs were finite; an invalid element's targets (or limits)
+    are NaN, so its level is not solved."""
     dtype = state.kin.pos.dtype
+    ok = (lambda name: valid[name]) if valid is not None else (lambda name: True)
     prioritized = []
     for name, entry in spec.tasks.items():
         on = jnp.asarray(params[name].active) > 0
         for term in entry.task.terms(params[name], state):
             m = term.b.shape[0]
             A = jnp.where(on, variables.assemble(term.blocks, m, dtype), 0.0)
+            b = jnp.where(ok(name), term.b, jnp.nan)
             prio = entry.priority + term.local_priority
-            prioritized.append((prio, LeastSquares(A, jnp.where(on, term.b, 0.0), term.weight)))
+            prioritized.append((prio, LeastSquares(A, jnp.where(on, b, 0.0), term.weight)))
     if not prioritized:
         raise ConfigurationError("the controller has no task")
     inequalities = []
@@ -253,5 +307,6 @@ def lower(spec: ControllerSpec, variables: Variables, params: dict, state, equal
         on = jnp.asarray(params[name].active) > 0
         rows = c.rows(params[name], state)
         G = jnp.where(on, variables.assemble(rows.blocks, rows.h.shape[0], dtype), 0.0)
-        inequalities.append(Inequality(G, jnp.where(on, rows.h, jnp.inf)))
+        h = jnp.where(ok(name), rows.h, jnp.nan)
+        inequalities.append(Inequality(G, jnp.where(on, h, jnp.inf)))
     return LoweredHierarchy(levels_by_priority(prioritized), inequalities, tuple(equalities))

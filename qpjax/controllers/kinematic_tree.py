@@ -11,8 +11,11 @@ present only if a task or constraint uses it. With both, dynamics consistency
 * ``joint_force``: ``τ`` (+ ``b`` with ``include_bias_force_in_command``), or
   ``M (v − q̇)/dt`` (+ ``b``) without ``τ``.
 
-With :attr:`Status.NO_SOLUTION` the command is the safe fallback: zero joint
-velocity, and zero joint force (bias compensation only, when it is included).
+With :attr:`Status.NO_SOLUTION` the command is level 0's uncertified iterate
+where it meets every constraint row and limit (``uncertified``), else the safe
+fallback: zero joint velocity, and zero joint force (bias compensation only,
+when it is included). A command beyond a joint velocity or force limit by
+more than 1e-3 of the limit (float32) is never ``SOLUTION_FOUND``.
 
     ctrl = qpjax.KinematicTreeController(model, dt=0.01)
     ctrl.add_task("reach", qpjax.tasks.BodyPoseTask("hand"), priority=0)
@@ -48,13 +51,21 @@ from qpjax.variables import JOINT_FORCE, JOINT_VELOCITY, ORDER, Variables
 
 
 class KinematicTreeCommand(NamedTuple):
-    """Per robot (leading batch axes under vmap). An output that is off is None."""
+    """Per robot (leading batch axes under vmap). An output that is off is None.
+
+    ``task_error``: what each level achieved, the residual norm of its rows in
+    their own units (:attr:`qpjax.HierarchySolution.task_error`). ``uncertified``:
+    no level is certified (``NO_SOLUTION``), and the command is level 0's
+    iterate, which meets every constraint row and every limit; False with the
+    fallback (zero velocity, bias compensation only)."""
 
     joint_velocity: jax.Array | None  # (nc,)
     joint_force: jax.Array | None  # (nc,)
     status: jax.Array  # int32 qpjax.Status
     num_levels_solved: jax.Array  # int32
     level_solved: jax.Array  # (L,) bool
+    task_error: jax.Array  # (L,)
+    uncertified: jax.Array  # bool
 
 
 class KinematicTreeController(ControllerBase):
@@ -141,10 +152,11 @@ class BuiltKinematicTreeController(BuiltController):
         )
 
     def _lower(self, params: dict, data: mjx.Data):
+        params, data, valid, state_ok = self._safe_inputs(params, data)
         kin = self.kinematics(data)
         dtype = kin.q.dtype
-        params = self._params(params, dtype)
         state = State(kin, self.ctx.dt)
+        valid = {name: ok & state_ok for name, ok in valid.items()}
         var, dt = self.variables, self.ctx.dt
         equalities = ()
         if JOINT_VELOCITY in var and JOINT_FORCE in var:
@@ -153,7 +165,7 @@ class BuiltKinematicTreeController(BuiltController):
                 {JOINT_VELOCITY: -kin.M / dt, JOINT_FORCE: jnp.eye(var.size, dtype=dtype)}, var.size, dtype
             )
             equalities = (Equality(C, -kin.M @ kin.qdot / dt),)
-        return kin, lower(self.spec, var, params, state, equalities)
+        return kin, lower(self.spec, var, params, state, equalities, valid), params, state, state_ok
 
     @full_precision
     def hierarchy(self, params: dict, data: mjx.Data) -> LoweredHierarchy:
@@ -165,12 +177,15 @@ class BuiltKinematicTreeController(BuiltController):
     @full_precision
     def solve(self, params: dict, data: mjx.Data) -> KinematicTreeCommand:
         """One control step for one robot; pure (jit, vmap and grad it)."""
-        kin, h = self._lower(params, data)
+        kin, h, params, state, state_ok = self._lower(params, data)
         var, dt = self.variables, self.ctx.dt
         sol = solve_hierarchy(
             h.levels, h.inequalities, h.equalities, options=self.options, fallback=jnp.zeros((var.n,), kin.q.dtype)
         )
-        ok = sol.status != Status.NO_SOLUTION
+        within = self._within_limits(params, state, sol.x) & state_ok
+        status = jnp.where(within, sol.status, Status.NO_SOLUTION).astype(sol.status.dtype)
+        uncertified = sol.uncertified & within
+        ok = (status != Status.NO_SOLUTION) | uncertified
         v = var.get(sol.x, JOINT_VELOCITY) if JOINT_VELOCITY in var else None
         tau = var.get(sol.x, JOINT_FORCE) if JOINT_FORCE in var else None
         velocity = force = None
@@ -187,4 +202,6 @@ class BuiltKinematicTreeController(BuiltController):
             bias = jnp.where(jnp.isfinite(kin.bias), kin.bias, 0.0)
             force = tau + bias if self.include_bias else tau
             force = jnp.where(jnp.isfinite(force), force, 0.0)
-        return KinematicTreeCommand(velocity, force, sol.status, sol.num_levels_solved, sol.level_solved)
+        solved = jnp.where(within, sol.num_levels_solved, 0)
+        level_solved = sol.level_solved & within
+        return KinematicTreeCommand(velocity, force, status, solved, level_solved, sol.task_error, uncertified)

@@ -51,6 +51,7 @@ class BodyOrientationParams(NamedTuple):
     weight: jax.Array
     selection: jax.Array  # (3,)
     active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
+    quaternion_fields = ("target",)  # checked as rotations by the controller (not a field)
 
 
 @params_type
@@ -65,6 +66,7 @@ class BodyPoseParams(NamedTuple):
     orientation_weight: jax.Array
     selection: jax.Array  # (6,)
     active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
+    quaternion_fields = ("orientation_target",)  # checked as rotations by the controller (not a field)
 
 
 @params_type

@@ -29,6 +29,7 @@ class VehicleForceParams(NamedTuple):
     weight: jax.Array
     selection: jax.Array  # (6,)
     active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
+    quaternion_fields = ("orientation_target",)  # checked as rotations by the controller (not a field)
 
 
 @params_type
@@ -40,6 +41,7 @@ class VehicleVelocityParams(NamedTuple):
     weight: jax.Array
     selection: jax.Array  # (6,)
     active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
+    quaternion_fields = ("orientation_target",)  # checked as rotations by the controller (not a field)
 
 
 @params_type
@@ -52,6 +54,7 @@ class VehiclePoseParams(NamedTuple):
     weight: jax.Array
     selection: jax.Array  # (6,)
     active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
+    quaternion_fields = ("orientation_target",)  # checked as rotations by the controller (not a field)
 
 
 @params_type
@@ -150,12 +153,8 @@ class VehiclePoseTask(_VehicleTask):
 
     def terms(self, params, state):
         k = state.kin
-        e = jnp.concatenate(
-            [
-                params.position_target - k.pos[self._body],
-                rotation.log(rotation.quaternion_to_matrix(params.orientation_target) @ k.rot[self._body].T),
-            ]
-        )
+        rot_error = rotation.log(rotation.quaternion_to_matrix(params.orientation_target) @ k.rot[self._body].T)
+        e = jnp.concatenate([params.position_target - k.pos[self._body], rot_error])
         F_world = params.stiffness * e - params.damping * k.twist
         F = _block_rotate(k.rot[self._ref].T, F_world) + params.feedforward
         A, b = selected(self.actuation(state), F, params.selection)
