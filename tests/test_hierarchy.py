@@ -440,3 +440,40 @@ def test_heavily_weighted_redundant_task_against_a_box_is_solved(dtype):
         x = np.asarray(sol.x[i], np.float64)
         A, b, w = (np.asarray(a, np.float64) for a in t)
         assert np.sum(w * (A @ x - b) ** 2) - refs[i] <= tol * (1 + refs[i]), i
+
+
+def _hand_case(name, dtype):
+    """The two hierarchies where holding a row active above is wrong, box |x| ≤ 1:
+    (a) level 0 min x2² with its own row x1 + x2 ≥ 2, level 1 min x1² (the row
+    does not hold on level 1: optimum (0, 1), cost 0); (b) level 0 a task of
+    weight 0 and the global row x1 ≥ 0.5, level 1 min (x1 − 1)² (optimum
+    x1 = 1, cost 0; level 0's regularisation put x1 on the row)."""
+    c = lambda a: np.asarray(a, dtype)
+    box = qpjax.Inequality(c(np.vstack([np.eye(2), -np.eye(2)])), c(np.ones(4)))
+    if name == "a":
+        levels = [
+            [qpjax.LeastSquares(c([[0, 1.0]]), c([0.0])), qpjax.Inequality(c([[-1, -1.0]]), c([-2.0]))],
+            [qpjax.LeastSquares(c([[1, 0.0]]), c([0.0]))],
+        ]
+        return levels, [box]
+    levels = [[qpjax.LeastSquares(c([[1, 1.0]]), c([0.0]), c(0.0))], [qpjax.LeastSquares(c([[1, 0.0]]), c([1.0]))]]
+    return levels, [box, qpjax.Inequality(c([[-1, 0.0]]), c([-0.5]))]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("case", ["a", "b"])
+def test_a_row_active_above_does_not_bind_a_level_that_may_leave_it(case, dtype):
+    """Against the textbook reference given the solution qpjax handed level 1
+    (and the hand-derived optimum 0): SOLUTION_FOUND with level 1's optimal cost."""
+    levels, ineq = _hand_case(case, dtype)
+    sol = jax.jit(lambda lv, iq: qpjax.solve_hierarchy(lv, iq))(levels, ineq)
+    assert int(sol.status) == qpjax.Status.SOLUTION_FOUND
+    lx = np.asarray(sol.level_x, np.float64)
+    ref = level_optimum(levels, 1, ineq, handed=lx[0])
+    assert ref.feasible and abs(ref.cost) < 1e-12
+    cost1 = float(qpjax.level_costs(levels, np.asarray(sol.x, np.float64))[1])
+    assert cost1 <= ref.cost + (1e-6 if dtype == np.float32 else 1e-10), cost1
+    # level 0 keeps what it achieved
+    level0 = level_optimum(levels, 0, ineq)
+    c0 = float(qpjax.level_costs(levels, np.asarray(sol.x, np.float64))[0])
+    assert c0 <= level0.cost + 1e-5 * (1 + level0.cost)

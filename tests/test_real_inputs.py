@@ -250,7 +250,10 @@ def test_float32_gradients_at_active_bounds_match_float64(panda3):
     """jax.grad of joint_velocity² w.r.t. the pose task's position gain, per
     robot, on configurations over the whole joint range (several joints on
     their velocity limits): float32 within 5 % of float64 (which matches
-    central finite differences), finite, and never orders of magnitude off."""
+    central finite differences), finite, and never orders of magnitude off.
+    Two more robots of the batch have a NaN target and a zero quaternion: their
+    command is the fallback and their gradient is finite and zero, so a batch
+    gradient over them stays finite."""
     panda, c = panda3
     B = 32
 
@@ -258,14 +261,26 @@ def test_float32_gradients_at_active_bounds_match_float64(panda3):
         p = dict(p, reach=p["reach"]._replace(position_gain=gain))
         return jnp.sum(c.solve(p, d).joint_velocity ** 2)
 
+    def with_bad(p):
+        reach = p["reach"]
+        reach = reach._replace(
+            position_target=reach.position_target.at[B].set(jnp.nan),
+            orientation_target=reach.orientation_target.at[B + 1].set(0.0),
+        )
+        return dict(p, reach=reach)
+
     value_and_grad = jax.jit(jax.vmap(jax.value_and_grad(loss)))  # one compile a dtype; FD reuses it
     g = {}
     for dtype in (jnp.float64, F32):
-        p, d = _panda_inputs(panda, c, B, dtype, seed=7)
-        g[dtype] = np.asarray(value_and_grad(p["reach"].position_gain, p, d)[1], np.float64)
-    p, d = _panda_inputs(panda, c, B, jnp.float64, seed=7)
+        p, d = _panda_inputs(panda, c, B + 2, dtype, seed=7)
+        p = with_bad(p)
+        g_all = np.asarray(value_and_grad(p["reach"].position_gain, p, d)[1], np.float64)
+        assert np.all(g_all[B:] == 0.0), g_all[B:]
+        g[dtype] = g_all[:B]
+    p, d = _panda_inputs(panda, c, B + 2, jnp.float64, seed=7)
+    p = with_bad(p)
     gain, eps = p["reach"].position_gain, 1e-5
-    value = lambda gain: np.asarray(value_and_grad(gain, p, d)[0])
+    value = lambda gain: np.asarray(value_and_grad(gain, p, d)[0])[:B]
     fd = (value(gain + eps) - value(gain - eps)) / (2 * eps)
     scale = 1e-3 * (1 + np.abs(fd).max())
     np.testing.assert_allclose(g[jnp.float64], fd, rtol=0.05, atol=scale)

@@ -29,7 +29,6 @@ class VehicleForceParams(NamedTuple):
     weight: jax.Array
     selection: jax.Array  # (6,)
     active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
-    quaternion_fields = ("orientation_target",)  # checked as rotations by the controller (not a field)
 
 
 @params_type
@@ -41,7 +40,6 @@ class VehicleVelocityParams(NamedTuple):
     weight: jax.Array
     selection: jax.Array  # (6,)
     active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
-    quaternion_fields = ("orientation_target",)  # checked as rotations by the controller (not a field)
 
 
 @params_type

@@ -134,9 +134,12 @@ def _inequalities(
 
 
 def _null_space(
-    E: np.ndarray, e: np.ndarray, rank_rtol: float, eq_rtol: float = EQ_RTOL
+    E: np.ndarray, e: np.ndarray, rank_rtol: float, eq_rtol: float = EQ_RTOL, size: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray, bool]:
-    """``x_p, N, consistent``: every least-squares solution of ``E x = e`` is ``x_p + N y``."""
+    """``x_p, N, consistent``: every least-squares solution of ``E x = e`` is ``x_p + N y``.
+    ``size``: the norm of a point known to solve the equalities (the handed point):
+    the singular values dropped as rank-deficient leave a residual up to theirs
+    times it."""
     n = E.shape[1]
     if E.shape[0] == 0:
         return np.zeros(n), np.eye(n), True
@@ -144,7 +147,8 @@ def _null_space(
     r = int(np.sum(s > rank_rtol * s[0])) if s[0] > 0 else 0
     x_p = Vt[:r].T @ ((U[:, :r].T @ e) / s[:r])
     scale = 1 + np.abs(e) + np.abs(E) @ np.abs(x_p)
-    return x_p, Vt[r:].T, bool(np.all(np.abs(E @ x_p - e) <= eq_rtol * scale))
+    dropped = (s[r] if r < s.size else 0.0) * (1 + max(size, float(np.linalg.norm(x_p))))
+    return x_p, Vt[r:].T, bool(np.all(np.abs(E @ x_p - e) <= eq_rtol * scale + dropped))
 
 
 def _reduced_cost(level: Level, x_p: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -279,7 +283,8 @@ def level_optimum(
         raise ValueError("level k > 0 needs the point handed by level k - 1")
     handed = None if k == 0 else _f64(handed)
     G, h = _inequalities(levels[k], inequalities, handed, n, None if relax_at is None else _f64(relax_at))
-    x_p, N, consistent = _null_space(*_equalities(levels, k, equalities, handed, n), rank_rtol, eq_rtol)
+    size = 0.0 if handed is None else float(np.linalg.norm(handed))
+    x_p, N, consistent = _null_space(*_equalities(levels, k, equalities, handed, n), rank_rtol, eq_rtol, size)
     if not consistent:
         return LevelOptimum(x_p, level_cost(levels[k], x_p), False)
     Gr, r, scale = G @ N, h - G @ x_p, 1 + np.abs(h) + np.abs(G) @ np.abs(x_p)
