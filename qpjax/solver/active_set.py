@@ -25,6 +25,7 @@ optimum has nonnegative multipliers is the QP's solution. Rows held as
 equalities that the QP wants to leave are released this way.
 """
 
+from functools import partial
 from typing import NamedTuple
 
 import jax
@@ -43,11 +44,36 @@ class Refined(NamedTuple):
     found: jax.Array
 
 
-def equality_qp(Q, q, G, h, working, score, rank_tolerance):
+def _forward(T, b, keep):
+    """``y`` with ``Σ_{j≤i} T_ij y_j = b_i`` on the kept rows of lower-triangular ``T``, 0 on the others."""
+    y = []
+    for i in range(T.shape[0]):
+        s = b[i] - sum((T[i, j] * y[j] for j in range(i)), jnp.zeros((), b.dtype))
+        y.append(jnp.where(keep[i], s / jnp.where(keep[i], T[i, i], 1.0), 0.0))
+    return jnp.stack(y) if y else b
+
+
+def _backward(T, b, keep, free):
+    """``z`` with ``Σ_{j≥i} T_ji z_j = b_i`` on the kept rows (``Tᵀz = b``), ``free`` on the others."""
+    k = T.shape[0]
+    z = [None] * k
+    for i in reversed(range(k)):
+        s = b[i] - sum((T[j, i] * z[j] for j in range(i + 1, k)), jnp.zeros((), b.dtype))
+        z[i] = jnp.where(keep[i], s / jnp.where(keep[i], T[i, i], 1.0), free[i])
+    return jnp.stack(z) if z else b
+
+
+def equality_qp(Q, q, G, h, working, score, rank_tolerance, differentiable: bool = True):
     """``(w (n,), z (p,))``: the QP's optimum with the rows of ``working (p,) bool``
     held as equalities (module docstring). At most ``n`` rows can be
-    independent: the ``min(p, n)`` working rows of largest ``score`` are held;
-    rows that depend on others get the least-norm share of the multipliers."""
+    independent: the ``min(p, n)`` working rows of largest ``score`` are held.
+    Of the multipliers of rows that depend on each other, a nonnegative set is
+    taken where one lies along their null direction (:func:`nonnegative_shift`).
+
+    ``differentiable=False`` (the refinement's search) orthonormalises the held
+    rows alone, ``G_W = T U`` (:func:`qpjax.solver.nullspace._orthonormal_rows`),
+    and solves with the triangular ``T``: half the arithmetic of the
+    pseudo-inverse, whose exact derivative the final solve needs."""
     p, n = G.shape
     k = min(p, n)
     # a zero row (one the equalities hold constant) is no row of the working set
@@ -56,16 +82,27 @@ def equality_qp(Q, q, G, h, working, score, rank_tolerance):
     top, idx = jax.lax.top_k(rank, k)
     held = (top > 0).astype(Q.dtype)
     G_w, h_w = G[idx] * held[:, None], h[idx] * held
-    pinv, P = nullspace.decompose(G_w, rank_tolerance)
-    w0 = pinv @ h_w
     c = 1.0 + jnp.trace(Q) / n
-    L = linalg.cholesky(P @ Q @ P + c * (jnp.eye(n, dtype=Q.dtype) - P))
+    eye = jnp.eye(n, dtype=Q.dtype)
+    if differentiable:
+        pinv, P = nullspace.decompose(G_w, rank_tolerance)
+        w0 = pinv @ h_w
+    else:
+        U, T = nullspace._orthonormal_rows(G_w, rank_tolerance)
+        keep = jnp.diagonal(T) != 0
+        P = eye - U.T @ U
+        w0 = U.T @ _forward(T, h_w, keep)
+    L = linalg.cholesky(P @ Q @ P + c * (eye - P))
     w = w0 - P @ linalg.cho_solve(L, P @ (Q @ w0 + q))
-    z_w = -(pinv.T @ (Q @ w + q))
-    # dependent held rows: the multipliers are z_w + N ν for any ν; the share that
-    # is nonnegative where one exists along the null direction of the held rows
-    N = jnp.eye(k, dtype=Q.dtype) - G_w @ pinv
-    z_w = nonnegative_shift(z_w, jax.lax.stop_gradient(N @ held), held > 0, G_w) * held
+    r = Q @ w + q
+    if differentiable:
+        z_w = -(pinv.T @ r)
+        # dependent held rows: the multipliers are z_w + ν for ν in the left null space
+        nu = jax.lax.stop_gradient((jnp.eye(k, dtype=Q.dtype) - G_w @ pinv) @ held)
+    else:
+        z_w = _backward(T, -(U @ r), keep, jnp.zeros((k,), Q.dtype))
+        nu = _backward(T, jnp.zeros((k,), Q.dtype), keep, held)  # a dependent row's weight 1
+    z_w = nonnegative_shift(z_w, nu, held > 0, G_w) * held
     return w, jnp.zeros((p,), Q.dtype).at[idx].add(z_w)
 
 
@@ -95,12 +132,36 @@ def nonnegative_shift(z, nu, mask, rows):
     return z + jax.lax.stop_gradient(t) * nu
 
 
+@partial(jax.custom_vjp, nondiff_argnums=(6,))
+def refined_solution(Q, q, G, h, working, score, rank_tolerance, w):
+    """``w``, the optimum :func:`refine` found for the working set ``working``,
+    with the derivatives of :func:`equality_qp` there (the exact implicit
+    derivatives of the QP for that active set), which the backward pass alone
+    computes."""
+    return w
+
+
+def _refined_fwd(Q, q, G, h, working, score, rank_tolerance, w):
+    return w, (Q, q, G, h, working, score)
+
+
+def _refined_bwd(rank_tolerance, res, g):
+    Q, q, G, h, working, score = res
+    solve = lambda Q, q, G, h: equality_qp(Q, q, G, h, working, score, rank_tolerance)[0]
+    grads = jax.vjp(solve, Q, q, G, h)[1](g)
+    clean = lambda a: jnp.where(jnp.isfinite(a), a, 0.0)
+    return (*(clean(a) for a in grads), None, None, jnp.zeros_like(g))
+
+
+refined_solution.defvjp(_refined_fwd, _refined_bwd)
+
+
 def refine(Q, q, G, h, w0, working, score, iterations: int, rank_tolerance: float) -> Refined:
     """Primal active-set steps (module docstring) from the feasible point ``w0``
     whose rows ``working (p,) bool`` are on their bounds; ``score (p,)`` ranks
-    rows where more than ``n`` are in the working set. Not differentiated: call
-    :func:`equality_qp` on the returned working set for the differentiable
-    solution."""
+    rows where more than ``n`` are in the working set. Where no working set is
+    found, the last (feasible) iterate is returned with ``found`` False. Not
+    differentiated: :func:`refined_solution` gives the result its derivatives."""
     Q, q, G, h, w0, score = (jax.lax.stop_gradient(a) for a in (Q, q, G, h, w0, score))
     p, n = G.shape
     eps = 100 * jnp.finfo(Q.dtype).eps
@@ -108,7 +169,7 @@ def refine(Q, q, G, h, w0, working, score, iterations: int, rank_tolerance: floa
 
     def step(_, carry):
         w, W, best = carry
-        w_eq, z = equality_qp(Q, q, G, h, W, score, rank_tolerance)
+        w_eq, z = equality_qp(Q, q, G, h, W, score, rank_tolerance, differentiable=False)
         d = w_eq - w
         size = 1.0 + jnp.max(jnp.abs(w), initial=0.0) + jnp.max(jnp.abs(w_eq), initial=0.0)
         at_optimum = jnp.max(jnp.abs(d), initial=0.0) <= jnp.sqrt(eps) * size
@@ -135,4 +196,5 @@ def refine(Q, q, G, h, w0, working, score, iterations: int, rank_tolerance: floa
         return w, jnp.where(best.found, best.working, W), best
 
     none = Refined(w0, jnp.zeros((p,), Q.dtype), working, jnp.bool_(False))
-    return jax.lax.fori_loop(0, iterations, step, (w0, working, none))[2]
+    w, W, best = jax.lax.fori_loop(0, iterations, step, (w0, working, none))
+    return Refined(jnp.where(best.found, best.w, w), best.z, best.working, best.found)

@@ -44,8 +44,12 @@ from qpjax.solver import active_set, certificate, linalg, nullspace
 from qpjax.solver.options import SolverOptions
 from qpjax.solver.qp import QPSolution, duality_gap, kkt_residual, row_violation, solve_qp
 
-# primal-dual active-set steps from the interior point's active rows
-REFINE_ITERATIONS = 8
+# primal active-set steps from the interior point's answer: a level with held
+# rows may have to release some (measured on the 3-level Panda, 1024 states:
+# 68 % of level solves are exact after 1 step, 99.5 % after 5), one without
+# only corrects the interior point's active set
+REFINE_ITERATIONS = 6
+REFINE_ITERATIONS_UNHELD = 2
 
 
 class Level(NamedTuple):
@@ -301,12 +305,13 @@ def solve_level_nullspace(opts: SolverOptions, lv: Level, task_rows, held, glob_
     found = jnp.bool_(False)
     x_ref, z_ref = x_ipm, z_ipm
     if G_x.shape[0] > 0:
-        ref = active_set.refine(Q_E, q_E, G_E, h_E, x_ipm - x_E, working, z_ipm, REFINE_ITERATIONS, opts.rank_tolerance)
+        steps = REFINE_ITERATIONS if held is not None else REFINE_ITERATIONS_UNHELD
+        ref = active_set.refine(Q_E, q_E, G_E, h_E, x_ipm - x_E, working, z_ipm, steps, opts.rank_tolerance)
         found = ref.found
-        # differentiable at the working set found (an unconstrained solve where none was)
+        # its derivatives at the working set found
         W = jax.lax.stop_gradient(jnp.where(found, ref.working, False))
-        w_ref, z_ref = active_set.equality_qp(Q_E, q_E, G_E, h_E, W, z_ipm, opts.rank_tolerance)
-        x_ref = x_E + w_ref
+        w_ref = active_set.refined_solution(Q_E, q_E, G_E, h_E, W, z_ipm, opts.rank_tolerance, ref.w)
+        x_ref, z_ref = x_E + w_ref, ref.z
 
     # 3. certificates; the first candidate that passes is the answer
     res_ref, gap_ref = _certify(opts, posed, lv, sigma, x_E, x_ref, z_ref)
