@@ -41,6 +41,11 @@ SUITES = {
         "active_freezing",
         "freezing a solved level's strongly active rows, on and off, on the Panda",
     ),
+    "closed-loop": (
+        "benchmarks.closed_loop",
+        "closed_loop",
+        "the README's Panda controller driving 512 arms for 300 ticks beside mink: targets reached, arms stuck",
+    ),
     "fuzz": (
         "benchmarks.fuzz",
         "fuzz",

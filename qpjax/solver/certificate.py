@@ -21,12 +21,10 @@ Along directions of curvature well above the regularisation ``v`` is
 ``O(R/λ)`` of the residual; along a direction without curvature, ``v`` is the
 push of the rows on it and ``e_j`` the distance the optimum could lie away: a
 far optimum (which the regularised problem does not reach) is not certified.
-The push of the cost's own gradient ``Q₀w + q`` below its rounding (100 eps
-of its terms) counts as zero: along a direction without curvature the cost
-is constant, and its computed gradient there is rounding. The push of the
-rows, ``Gᵀz``, counts whatever its size where the extent is finite (a bound
-of ``1e12`` is a bound; ``inf`` is none), and above its rounding where the
-coordinate has no bound. The bound is taken at ``z`` and at ``z`` on its active rows only
+The push counts whatever its size where the extent is finite (a bound of
+``1e12`` is a bound; ``inf`` is none), and above its rounding (100 eps of its
+terms) where the coordinate has no bound: its rounding cannot be told from a
+push there, and no bound could be certified otherwise. The bound is taken at ``z`` and at ``z`` on its active rows only
 (an interior point's duals on rows far from their bounds add
 ``z_i (h_i − G_i w)`` though they hardly move ``w``); the smaller is kept.
 """
@@ -57,22 +55,15 @@ def gap_bound(Q, R, L, q, G, h, w, s, z, lo, hi, x):
     down = jnp.maximum(x - lo, 0.0)
     Q0 = Q - R
     eps = 100 * jnp.finfo(w.dtype).eps
-    # the cost's own gradient: its push along a direction without curvature is
-    # rounding (the cost is constant there), counted as zero below that
-    r_cost = Q0 @ w + q
-    y_cost = linalg.cho_solve(L, r_cost)
-    v_cost = R @ y_cost
     cost_scale = 1.0 + jnp.abs(Q0) @ jnp.abs(w) + jnp.abs(q)
-    v_cost = jnp.where(jnp.abs(v_cost) > eps * cost_scale, v_cost, 0.0)
 
     def bound(z):
-        r_rows = G.T @ z
-        y = y_cost + linalg.cho_solve(L, r_rows)
-        v = v_cost + R @ (y - y_cost)
-        rows_scale = jnp.abs(G).T @ jnp.abs(z)
+        r = Q0 @ w + q + G.T @ z
+        y = linalg.cho_solve(L, r)
+        v = R @ y
         extent = jnp.where(v > 0, down, up)
         # a coordinate without any bound: a push below rounding counts as none
-        counted = jnp.isfinite(extent) | (jnp.abs(v) > eps * (cost_scale + rows_scale))
+        counted = jnp.isfinite(extent) | (jnp.abs(v) > eps * (cost_scale + jnp.abs(G).T @ jnp.abs(z)))
         push = jnp.where(counted, jnp.abs(v) * extent, 0.0)
         return z @ s + 0.5 * (y @ (Q0 @ y)) + jnp.sum(push)
 

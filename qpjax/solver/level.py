@@ -248,6 +248,12 @@ def solve_level_nullspace(opts: SolverOptions, lv: Level, task_rows, held, glob_
     ineq = list(glob_ineq) + list(lv.inequalities)
     G_x = stack([t.G for t in ineq], n, dtype)
     h_x = cat([t.h for t in ineq], dtype)
+    if task_rows:
+        # a global row the level above met only to its tolerance stays met to that
+        # tolerance: the levels below cannot undo what it achieved
+        p_glob = sum(t.h.shape[0] for t in glob_ineq)
+        met = jnp.maximum(h_x[:p_glob], jax.lax.stop_gradient(G_x[:p_glob] @ x_prev))
+        h_x = jnp.concatenate([met, h_x[p_glob:]])
 
     # 1. the interior point on the problem with the held rows
     P, x_b = P_E, x_E

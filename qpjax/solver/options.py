@@ -76,14 +76,16 @@ class SolverOptions:
             solver used for a level with both equalities and inequalities,
             which only the ``"band"`` method produces).
         freeze_active: (``"nullspace"``) a global inequality row strongly
-            active at a solved level (dual above ``active_tolerance`` and above
-            its slack) is frozen at its value for the levels below, beside the
-            cost rows. It is active at every optimum of that level (strict
-            complementarity), so the levels' solution sets are the same; without
-            it a saturated level leaves the level below a feasible set with no
-            interior, which a float32 interior point cannot solve.
-        active_tolerance: the dual (in the level's normalized cost units, rows
-            of unit max-norm) above which a row counts as strongly active.
+            active at a solved level (multiplier above ``active_tolerance`` and
+            above its slack) is held at its value for the interior point of
+            the levels below: without it a saturated level leaves the level
+            below a feasible set with no interior, which a float32 interior
+            point cannot solve. A held row is a guess, not part of the
+            problem: the active-set refinement releases it where the level
+            below wants to leave it, and the level is certified with it as an
+            inequality (:mod:`qpjax.solver.level`).
+        active_tolerance: the multiplier (in the level's normalized cost units,
+            rows of unit max-norm) above which a row counts as strongly active.
     """
 
     method: Method = "nullspace"

@@ -135,13 +135,16 @@ def _violation(t, x):
 
 def _level_allowance(level, dtype, x, x_ref):
     """What rounding the residual ``A x − b`` to ``ROUNDING × (|b| + |A||x|)`` per row
-    allows a level's cost to differ by."""
+    allows a level's cost to differ by, and the reference's own float64
+    rounding at its point (which lies at a bound of 1e11 where the optimum is
+    that far)."""
     allowance = 0.0
     for t in level:
         if isinstance(t, LeastSquares):
             A, y, w = (np.asarray(v, np.float64) for v in t)
             w = np.broadcast_to(w, y.shape)
             e = ROUNDING[dtype] * (np.abs(y) + np.abs(A) @ np.abs(x))
+            e += ROUNDING[np.float64] * (np.abs(y) + np.abs(A) @ np.abs(x_ref))
             allowance += np.sum(w * (2 * np.abs(A @ x_ref - y) * e + e**2))
     return allowance
 

@@ -136,13 +136,19 @@ def _inequalities(
 def _null_space(
     E: np.ndarray, e: np.ndarray, rank_rtol: float, eq_rtol: float = EQ_RTOL, size: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray, bool]:
-    """``x_p, N, consistent``: every least-squares solution of ``E x = e`` is ``x_p + N y``.
+    """``x_p, N, consistent``: every least-squares solution of ``E x = e`` is ``x_p + N y``
+    (rows scaled to unit norm; singular values below ``rank_rtol`` times the largest dropped).
     ``size``: the norm of a point known to solve the equalities (the handed point):
     the singular values dropped as rank-deficient leave a residual up to theirs
     times it."""
     n = E.shape[1]
     if E.shape[0] == 0:
         return np.zeros(n), np.eye(n), True
+    # each row to unit norm: the rank decision is per row, whatever a level's scale
+    # (a task of scale 1e-4 above O(1) ones is held, not dropped as rounding)
+    norm = np.linalg.norm(E, axis=1)
+    scale_rows = np.where(norm > 0, 1.0 / np.where(norm > 0, norm, 1.0), 0.0)
+    E, e = E * scale_rows[:, None], e * scale_rows
     U, s, Vt = np.linalg.svd(E)
     r = int(np.sum(s > rank_rtol * s[0])) if s[0] > 0 else 0
     x_p = Vt[:r].T @ ((U[:, :r].T @ e) / s[:r])
@@ -272,9 +278,9 @@ def level_optimum(
     ``eq_rtol``: per-row residual allowed for the equalities (a float32 point
     meets a global equality only to ~1e-6 relative, and the rows frozen at it
     inherit that). ``relax_at``: a point at which every inequality row is relaxed
-    to hold (the tested solver's own answer, whose violations are judged apart):
-    where the rows leave a set without interior, a handed point that is off
-    by rounding can leave it empty. ``feas_rtol``: a candidate's allowed
+    to hold, and at its projection onto the equalities (the tested solver's own
+    answer, whose violations are judged apart): where the rows leave a set
+    without interior, a handed point that is off by rounding can leave it empty. ``feas_rtol``: a candidate's allowed
     violation of each row (relative, as ``FEAS_RTOL``).
     """
     levels = _as_levels(levels)
@@ -282,11 +288,14 @@ def level_optimum(
     if k > 0 and handed is None:
         raise ValueError("level k > 0 needs the point handed by level k - 1")
     handed = None if k == 0 else _f64(handed)
-    G, h = _inequalities(levels[k], inequalities, handed, n, None if relax_at is None else _f64(relax_at))
     size = 0.0 if handed is None else float(np.linalg.norm(handed))
     x_p, N, consistent = _null_space(*_equalities(levels, k, equalities, handed, n), rank_rtol, eq_rtol, size)
     if not consistent:
         return LevelOptimum(x_p, level_cost(levels[k], x_p), False)
+    relax = None if relax_at is None else _f64(relax_at)
+    G, h = _inequalities(levels[k], inequalities, handed, n, relax)
+    if relax is not None:  # and at that point projected onto the equalities, where it is off them by rounding
+        h = np.maximum(h, G @ (x_p + N @ (N.T @ (relax - x_p))))
     Gr, r, scale = G @ N, h - G @ x_p, 1 + np.abs(h) + np.abs(G) @ np.abs(x_p)
     # rows constant on the affine set (or with h = -inf) are left to the feasibility check
     solved = (np.linalg.norm(Gr, axis=1) > rank_rtol * np.linalg.norm(G, axis=1)) & np.isfinite(r)
