@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 import qpjax
 from qpjax.testing.random_hierarchy import STRUCTURES, random_hierarchy
-from qpjax.testing.textbook import level_optimum, textbook_hierarchy
+from qpjax.testing.textbook import level_optimum, lexicographic, textbook_hierarchy
 
 OPTIONS = {
     "nullspace": qpjax.SolverOptions(method="nullspace", iterations=25),
@@ -57,7 +57,12 @@ def test_random_hierarchy_matches_reference(dtype, method, structure, seed):
     x = np.asarray(sol.x, np.float64)
     cost = np.asarray(qpjax.level_costs(levels64, x))
     cost_ref = np.asarray(qpjax.level_costs(levels64, xs_ref[-1]))
-    np.testing.assert_allclose(cost, cost_ref, rtol=cost_tol, atol=cost_tol)
+    if method == "band":
+        # the band lets level k move A_j x by δ: a level below may gain up to its
+        # multipliers × δ on the exact hierarchy, never lose (strictness below)
+        assert lexicographic(cost, cost_ref, cost_tol) <= 0, (cost, cost_ref)
+    else:
+        np.testing.assert_allclose(cost, cost_ref, rtol=cost_tol, atol=cost_tol)
     # hard constraints hold
     for t in ineq64:
         assert np.max(t.G @ x - t.h) <= feas_tol * (1 + np.max(np.abs(t.h)))

@@ -37,7 +37,6 @@ from qpjax.errors import ConfigurationError
 from qpjax.solver.hierarchy import solve_hierarchy
 from qpjax.solver.linalg import full_precision
 from qpjax.solver.options import SolverOptions
-from qpjax.solver.status import Status
 from qpjax.tasks.base import Task
 from qpjax.tasks.body import BodyForceTask, BodyPoseTask, BodyVelocityTask
 from qpjax.tasks.vehicle import VehicleForceTask, VehiclePoseTask, VehicleVelocityTask
@@ -149,13 +148,10 @@ class BuiltAUVController(BuiltController):
             options=self.options,
             fallback=jnp.zeros((self.variables.n,), kin.B.dtype),
         )
-        within = self._within_limits(params, state, sol.x) & state_ok
-        status = jnp.where(within, sol.status, Status.NO_SOLUTION).astype(sol.status.dtype)
-        uncertified = sol.uncertified & within
-        f = self.variables.get(sol.x, JOINT_FORCE)
-        f = jnp.where(((status != Status.NO_SOLUTION) | uncertified) & jnp.isfinite(f), f, 0.0)
-        solved = jnp.where(within, sol.num_levels_solved, 0)
-        return AUVCommand(f, status, solved, sol.level_solved & within, sol.task_error, uncertified)
+        lim = self._limited(params, state, state_ok, h.levels, sol)
+        f = self.variables.get(lim.x, JOINT_FORCE)
+        f = jnp.where(lim.sent & jnp.isfinite(f), f, 0.0)
+        return AUVCommand(f, lim.status, lim.num_levels_solved, lim.level_solved, lim.task_error, lim.uncertified)
 
     def apply(self, data: mjx.Data, cmd: AUVCommand) -> mjx.Data:
         """``data`` with the thrusters' ``ctrl`` set to the command."""

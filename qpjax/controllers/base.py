@@ -17,8 +17,9 @@ import numpy as np
 from qpjax import rotation
 from qpjax.constraints.base import Constraint
 from qpjax.errors import ConfigurationError, ShapeError
-from qpjax.solver.hierarchy import levels_by_priority
+from qpjax.solver.hierarchy import level_task_errors, levels_by_priority
 from qpjax.solver.options import SolverOptions
+from qpjax.solver.status import Status
 from qpjax.solver.terms import Inequality, LeastSquares
 from qpjax.tasks.base import Task
 from qpjax.variables import Variables
@@ -177,8 +178,9 @@ class BuiltController:
         return jax.tree.map(lambda a: jnp.asarray(a, dtype), params)
 
     def _safe_inputs(self, params: dict, data: mjx.Data) -> tuple[dict, mjx.Data, dict, jax.Array]:
-        """``(params, data, params_finite, state_finite)``: every non-finite entry of
-        ``params`` replaced by its default, a non-finite ``qpos``/``qvel`` by
+        """``(params, data, params_finite, state_finite)``: every NaN entry of
+        ``params`` replaced by its default (``±inf`` is a value, an unbounded
+        limit; where it is none, the level it reaches is not finite), a non-finite ``qpos``/``qvel`` by
         ``qpos0`` and zero velocity (and a quaternion target of norm below
         :data:`qpjax.rotation.MIN_QUATERNION_NORM` likewise), before anything
         is computed from them (a NaN
@@ -191,8 +193,8 @@ class BuiltController:
         defaults = as_arrays(self._defaults, dtype)
         finite, safe = {}, {}
         for name, p in params.items():
-            ok = jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in jax.tree.leaves(p)]))
-            p = jax.tree.map(lambda a, d: jnp.where(jnp.isfinite(a), a, d), p, defaults[name])
+            ok = jnp.all(jnp.stack([~jnp.any(jnp.isnan(a)) for a in jax.tree.leaves(p)]))
+            p = jax.tree.map(lambda a, d: jnp.where(jnp.isnan(a), d, a), p, defaults[name])
             for field in getattr(type(p), "quaternion_fields", ()):  # a zero quaternion is no rotation
                 q_ok = rotation.quaternion_valid(getattr(p, field))
                 ok &= q_ok
@@ -205,6 +207,31 @@ class BuiltController:
             qpos=jnp.where(state_ok, data.qpos, qpos0), qvel=jnp.where(state_ok, data.qvel, jnp.zeros_like(data.qvel))
         )
         return params, data, finite, state_ok
+
+    def _limited(self, params: dict, state, state_ok, levels, sol) -> LimitedSolution:
+        """``sol`` with the command limits of the constraints (:meth:`_within_limits`)
+        checked on each level's answer: the levels solved are the leading levels
+        that the hierarchy solved *and* whose answer is within the limits, and the
+        command is the deepest of those (a lower level's answer beyond a limit
+        gives the level above's, ``PARTIAL_SOLUTION_FOUND``, not a stopped
+        robot). With none, the hierarchy's uncertified level-0 iterate where it
+        is within the limits, else the fallback."""
+        L = sol.level_x.shape[0]
+        within = jnp.stack([self._within_limits(params, state, sol.level_x[k]) for k in range(L)])
+        ok = sol.level_solved & within & state_ok
+        num = jnp.sum(jnp.cumprod(ok.astype(jnp.int32))).astype(sol.num_levels_solved.dtype)
+        uncertified = (num == 0) & sol.uncertified & state_ok & self._within_limits(params, state, sol.x)
+        x = jnp.where(uncertified, sol.x, jnp.zeros_like(sol.x))
+        for k in range(L):
+            x = jnp.where(num > k, sol.level_x[k], x)
+        status = jnp.where(
+            num == L,
+            Status.SOLUTION_FOUND,
+            jnp.where(num > 0, Status.PARTIAL_SOLUTION_FOUND, Status.NO_SOLUTION),
+        ).astype(sol.status.dtype)
+        sent = (num > 0) | uncertified
+        level_solved = ok & (jnp.arange(L) < num)
+        return LimitedSolution(x, status, num, level_solved, level_task_errors(levels, x), uncertified, sent)
 
     def _within_limits(self, params: dict, state, x: jax.Array) -> jax.Array:
         """Whether the command ``x`` meets every active constraint's
@@ -222,6 +249,20 @@ class BuiltController:
             beyond = (value > lim.upper + margin) | (value < lim.lower - margin)
             ok &= (jnp.asarray(params[name].active) <= 0) | ~jnp.any(beyond)
         return ok
+
+
+class LimitedSolution(NamedTuple):
+    """A hierarchy's solution with the constraints' command limits applied
+    (:meth:`Controller._limited`): ``x`` the command, and its status, levels
+    solved, per-level flags, task errors at ``x`` and ``uncertified``."""
+
+    x: jax.Array
+    status: jax.Array
+    num_levels_solved: jax.Array
+    level_solved: jax.Array
+    task_error: jax.Array
+    uncertified: jax.Array
+    sent: jax.Array  # bool: x is a command to send (else the safe fallback is)
 
 
 def used_variables(spec: ControllerSpec, order: tuple[str, ...]) -> tuple[str, ...]:

@@ -14,8 +14,10 @@ present only if a task or constraint uses it. With both, dynamics consistency
 With :attr:`Status.NO_SOLUTION` the command is level 0's uncertified iterate
 where it meets every constraint row and limit (``uncertified``), else the safe
 fallback: zero joint velocity, and zero joint force (bias compensation only,
-when it is included). A command beyond a joint velocity or force limit by
-more than 1e-3 of the limit (float32) is never ``SOLUTION_FOUND``.
+when it is included). A level's answer beyond a joint velocity or force limit
+by more than 1e-3 of the limit (float32) does not count as solved: the
+command is then the deepest level's answer within the limits
+(``PARTIAL_SOLUTION_FOUND``), never a ``SOLUTION_FOUND`` beyond one.
 
     ctrl = qpjax.KinematicTreeController(model, dt=0.01)
     ctrl.add_task("reach", qpjax.tasks.BodyPoseTask("hand"), priority=0)
@@ -45,7 +47,6 @@ from qpjax.solver import linalg
 from qpjax.solver.hierarchy import solve_hierarchy
 from qpjax.solver.linalg import full_precision
 from qpjax.solver.options import SolverOptions
-from qpjax.solver.status import Status
 from qpjax.solver.terms import Equality
 from qpjax.variables import JOINT_FORCE, JOINT_VELOCITY, ORDER, Variables
 
@@ -182,12 +183,10 @@ class BuiltKinematicTreeController(BuiltController):
         sol = solve_hierarchy(
             h.levels, h.inequalities, h.equalities, options=self.options, fallback=jnp.zeros((var.n,), kin.q.dtype)
         )
-        within = self._within_limits(params, state, sol.x) & state_ok
-        status = jnp.where(within, sol.status, Status.NO_SOLUTION).astype(sol.status.dtype)
-        uncertified = sol.uncertified & within
-        ok = (status != Status.NO_SOLUTION) | uncertified
-        v = var.get(sol.x, JOINT_VELOCITY) if JOINT_VELOCITY in var else None
-        tau = var.get(sol.x, JOINT_FORCE) if JOINT_FORCE in var else None
+        lim = self._limited(params, state, state_ok, h.levels, sol)
+        ok = lim.sent
+        v = var.get(lim.x, JOINT_VELOCITY) if JOINT_VELOCITY in var else None
+        tau = var.get(lim.x, JOINT_FORCE) if JOINT_FORCE in var else None
         velocity = force = None
         if self.velocity_output:
             if v is None:
@@ -202,6 +201,6 @@ class BuiltKinematicTreeController(BuiltController):
             bias = jnp.where(jnp.isfinite(kin.bias), kin.bias, 0.0)
             force = tau + bias if self.include_bias else tau
             force = jnp.where(jnp.isfinite(force), force, 0.0)
-        solved = jnp.where(within, sol.num_levels_solved, 0)
-        level_solved = sol.level_solved & within
-        return KinematicTreeCommand(velocity, force, status, solved, level_solved, sol.task_error, uncertified)
+        return KinematicTreeCommand(
+            velocity, force, lim.status, lim.num_levels_solved, lim.level_solved, lim.task_error, lim.uncertified
+        )

@@ -172,7 +172,10 @@ def refine(Q, q, G, h, w0, working, score, iterations: int, rank_tolerance: floa
         w_eq, z = equality_qp(Q, q, G, h, W, score, rank_tolerance, differentiable=False)
         d = w_eq - w
         size = 1.0 + jnp.max(jnp.abs(w), initial=0.0) + jnp.max(jnp.abs(w_eq), initial=0.0)
-        at_optimum = jnp.max(jnp.abs(d), initial=0.0) <= jnp.sqrt(eps) * size
+        # at the working set's optimum where that meets every row (else a row blocks
+        # the step there and joins the working set)
+        feasible = jnp.all(G @ w_eq - h <= eps * (1.0 + jnp.abs(h) + jnp.abs(G) @ jnp.abs(w_eq)))
+        at_optimum = (jnp.max(jnp.abs(d), initial=0.0) <= jnp.sqrt(eps) * size) & feasible
         negative = W & (z < -eps * (1.0 + jnp.max(jnp.abs(z), initial=0.0)))
         slack = jnp.maximum(h - G @ w, 0.0)
         Gd = G @ d

@@ -356,6 +356,15 @@ def level_costs(levels: Sequence, x: jax.Array) -> jax.Array:
     return jnp.stack([level_cost(_split_level(lv, k), x) for k, lv in enumerate(levels)])
 
 
+def level_task_errors(levels: Sequence, x: jax.Array) -> jax.Array:
+    """``(L,)`` each level's task error at ``x`` (:attr:`HierarchySolution.task_error`;
+    ``inf`` where it is not finite)."""
+    if isinstance(levels, _TERMS):
+        levels = [levels]
+    e = jnp.stack([_task_error(_split_level(lv, k), x) for k, lv in enumerate(levels)])
+    return jax.lax.stop_gradient(jnp.where(jnp.isfinite(e), e, jnp.inf))
+
+
 def levels_by_priority(prioritized: Sequence[tuple[int, Any]]) -> list[list]:
     """Group ``(priority, term)`` pairs into levels, highest priority (lowest
     value) first. Gaps are allowed: priorities 0, 1, 10, 50 give four levels.

@@ -173,6 +173,22 @@ def reduced_rows(G_x, h_x, P, x_base, opts: SolverOptions):
     return jnp.where(held[:, None], 0.0, G), jnp.where(held, 1.0, h)
 
 
+def posed_rows(G_x, h_x, P, x_base):
+    """The rows ``G x ≤ h`` in ``w = x − x_base``, ``w`` in the range of ``P``:
+    ``(G_x P) w ≤ h_x − G_x x_base``, each row scaled to unit 2-norm, so that a
+    row nearly along the equalities (``‖G_i P‖`` small, yet moved by a long
+    step in the null space) weighs in the working set's rank decisions as
+    any other. A row that the null space holds constant to rounding
+    (``‖G_i P‖ ≤ √eps``) is ``0 w ≤ 1``. Returns ``(G, h, scale)``: a
+    multiplier ``z`` of the scaled row is ``scale · z`` of the row as given."""
+    h = h_x - G_x @ x_base
+    G = G_x if P is None else G_x @ P
+    norm = jax.lax.stop_gradient(jnp.sqrt(jnp.sum(G * G, axis=1)))
+    keep = norm > jnp.sqrt(jnp.finfo(G.dtype).eps)
+    scale = jnp.where(keep, 1.0 / jnp.where(keep, norm, 1.0), 0.0)
+    return G * scale[:, None], jnp.where(keep, h * scale, 1.0), scale
+
+
 def relative_gap(lv, gap, sigma, x):
     """A gap in the level's normalised units as a fraction of ``1 + |cost|``."""
     return jax.lax.stop_gradient(jnp.abs(sigma * gap) / (1.0 + jnp.abs(level_cost(lv, x))))
@@ -252,7 +268,8 @@ def solve_level_nullspace(opts: SolverOptions, lv: Level, task_rows, held, glob_
         # a global row the level above met only to its tolerance stays met to that
         # tolerance: the levels below cannot undo what it achieved
         p_glob = sum(t.h.shape[0] for t in glob_ineq)
-        met = jnp.maximum(h_x[:p_glob], jax.lax.stop_gradient(G_x[:p_glob] @ x_prev))
+        h_glob = h_x[:p_glob]
+        met = h_glob + jax.lax.stop_gradient(jnp.maximum(G_x[:p_glob] @ x_prev - h_glob, 0.0))
         h_x = jnp.concatenate([met, h_x[p_glob:]])
 
     # 1. the interior point on the problem with the held rows
@@ -288,20 +305,22 @@ def solve_level_nullspace(opts: SolverOptions, lv: Level, task_rows, held, glob_
     Q_E = linalg.add_diagonal(Q_E / sigma, opts.proximal)
     q_E = q_E / sigma
     R_E = jax.lax.stop_gradient(linalg.add_diagonal(R_E / sigma, opts.proximal))
-    G_E, h_E = reduced_rows(G_x, h_x, P_E, x_E, opts)
+    G_E, h_E, s_E = posed_rows(G_x, h_x, P_E, x_E)
+    to_posed = lambda z: jnp.where(s_E > 0, z / jnp.where(s_E > 0, s_E, 1.0), 0.0)
     lo, hi = certificate.box_of_rows(jax.lax.stop_gradient(G_x), jax.lax.stop_gradient(h_x))
     posed = _Posed(Q_E, R_E, linalg.cholesky(jax.lax.stop_gradient(Q_E)), q_E, G_E, h_E, lo, hi)
 
     # the interior point's multipliers in the problem as posed: the held rows'
     # by least squares on the stationarity the held rows absorbed
-    z_ipm = sol.z
+    z_ipm = sol.z  # in the rows' given (unit max-norm) units
     if held is not None:
-        v = jax.lax.stop_gradient(Q_E @ (x_ipm - x_E) + q_E + G_E.T @ sol.z)
+        v = jax.lax.stop_gradient(Q_E @ (x_ipm - x_E) + q_E + G_E.T @ to_posed(sol.z))
         Kc, pinv_Kc = jax.lax.stop_gradient(K), jax.lax.stop_gradient(pinv_K)
         z_held = -(pinv_Kc.T @ v)
         N = jnp.eye(Kc.shape[0], dtype=dtype) - Kc @ pinv_Kc  # null directions of dependent held rows
         z_held = active_set.nonnegative_shift(z_held, N @ chosen, chosen > 0, Kc)
         z_ipm = z_ipm.at[idx].add(z_held * k_scale * chosen)
+    z_ipm = to_posed(z_ipm)
     tiny = 1e2 * jnp.finfo(dtype).eps
     working = (sol.z > sol.s) & (sol.z > tiny)
     if held is not None:  # the held rows, but for those the level wants to leave
@@ -339,7 +358,7 @@ def solve_level_nullspace(opts: SolverOptions, lv: Level, task_rows, held, glob_
         gap = jnp.where(idle, 0.0, gap)
     residual = jnp.maximum(residual, eq_res)
     slack = jax.lax.stop_gradient(h_x - G_x @ x)
-    return LevelResult(x, residual, gap, valid, jax.lax.stop_gradient(z), slack, use_ref)
+    return LevelResult(x, residual, gap, valid, jax.lax.stop_gradient(z * s_E), slack, use_ref)
 
 
 def solve_level_band(opts: SolverOptions, lv: Level, task_rows, held, glob_ineq, glob_eq, x_prev, n, dtype):
