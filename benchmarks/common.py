@@ -15,7 +15,13 @@ import jax
 
 import qpjax  # noqa: F401  (XLA flags before jax starts)
 
+# compile times are measured cold: no program from qpjax's persistent cache
+jax.config.update("jax_enable_compilation_cache", False)
+
 RESULTS = Path(__file__).resolve().parent / "results"
+# where the training runners write unless told ``--out benchmarks/results`` (to publish):
+# outside the committed results, so that a first try cannot rewrite them
+RUNS = Path(__import__("os").environ.get("QPJAX_RUNS", Path.home() / ".cache" / "qpjax" / "runs"))
 
 
 def environment() -> dict:

@@ -14,12 +14,12 @@ import json
 import sys
 from pathlib import Path
 
-from benchmarks.common import RESULTS, environment
+from benchmarks.common import RUNS, environment
 from benchmarks.train_ppo import EPISODE_SECONDS, VARIANTS, plot, print_summary
 from qpjax.envs import apg, training
 
 
-def main(argv=None) -> int:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--variant", choices=sorted(VARIANTS), default="auv-twist-fast-10hz")
     ap.add_argument("--seeds", nargs="+", type=int, default=[0])
@@ -28,8 +28,16 @@ def main(argv=None) -> int:
     ap.add_argument("--num-envs", type=int, default=64)
     ap.add_argument("--learning-rate", type=float, default=1e-3)
     ap.add_argument("--name", default=None, help="result file stem (default: the variant's env)")
-    ap.add_argument("--out", default=str(RESULTS))
-    args = ap.parse_args(argv)
+    ap.add_argument(
+        "--out",
+        default=str(RUNS),
+        help=f"results folder (default {RUNS}, or $QPJAX_RUNS; --out benchmarks/results to publish)",
+    )
+    return ap
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
     env_name, kwargs, *_ = VARIANTS[args.variant]
     kwargs = dict(kwargs, episode_seconds=EPISODE_SECONDS["small"][args.variant.split("-")[0]])
     out = Path(args.out)

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RESULTS, environment
+from benchmarks.common import RUNS, environment
 from qpjax.envs import training
 
 # name -> (registered core, keyword arguments of envs.make_core[, PPO overrides])
@@ -68,14 +68,18 @@ def variant_kwargs(name: str, config: str) -> tuple[str, dict, dict]:
     return env_name, dict(kwargs, episode_seconds=EPISODE_SECONDS[config][name.split("-")[0]]), (ppo or [{}])[0]
 
 
+def _count(v) -> str:
+    return "not reached" if v is None else f"{v:,.0f}"
+
+
 def print_summary(runs: list[dict]) -> None:
     """One line per variant: final success (mean [min, max]) and env steps to 90 %."""
     for label, s in training.summarize(runs).items():
         print(
             f"{label:>16}: final success {s['final_success_mean']:.2f} [{s['final_success_min']:.2f}, "
-            f"{s['final_success_max']:.2f}], steps to 90 % {s['steps_to_90_mean']:,.0f} "
+            f"{s['final_success_max']:.2f}], steps to 90 % {_count(s['steps_to_90_mean'])} "
             f"({s['not_reached']} of {len(s['seeds'])} seeds not reached), held from "
-            f"{s['steps_to_90_held_mean']:,.0f} ({s['not_held']} not held)"
+            f"{_count(s['steps_to_90_held_mean'])} ({s['not_held']} not held)"
         )
 
 
@@ -110,15 +114,23 @@ def plot(runs: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def main(argv=None) -> int:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--variants", nargs="+", choices=sorted(VARIANTS), default=["auv-raw", "auv-twist"])
     ap.add_argument("--seeds", nargs="+", type=int, default=[0])
     ap.add_argument("--config", choices=sorted(training.CONFIGS), default="small")
     ap.add_argument("--timesteps", type=int, default=None, help="override the config's env-step budget")
     ap.add_argument("--name", default=None, help="result file stem (default: the first variant's env)")
-    ap.add_argument("--out", default=str(RESULTS))
-    args = ap.parse_args(argv)
+    ap.add_argument(
+        "--out",
+        default=str(RUNS),
+        help=f"results folder (default {RUNS}, or $QPJAX_RUNS; --out benchmarks/results to publish)",
+    )
+    return ap
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
     env_info = environment()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -140,6 +152,7 @@ def main(argv=None) -> int:
     for seed in args.seeds:
         for v in args.variants:
             if (v, seed) in done:
+                print(f"{v} seed {seed}: already recorded in {path}, skipped", flush=True)
                 continue
             env_name, kwargs, ppo_kwargs = variant_kwargs(v, args.config)
             records.append(
@@ -157,6 +170,7 @@ def main(argv=None) -> int:
             write()
     write()  # the summary and the plot also of runs done in earlier calls
     print_summary(records)
+    print(f"results: {path}", flush=True)
     return 0
 
 

@@ -19,13 +19,14 @@ takes a single-array state, which is why these adapters exist.
 
 from __future__ import annotations
 
+import atexit
+
 import gymnasium
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 from gymnasium.vector import AutoresetMode
-from mujoco import mjx
 
 import qpjax
 from qpjax.errors import ConfigurationError, ShapeError
@@ -89,13 +90,21 @@ class GymEnv(gymnasium.Env):
         if self._renderer is None:
             self._renderer = mujoco.Renderer(model, *self._size)
             self._data = mujoco.MjData(model)
-        mjx.get_data_into(self._data, model, self.state.pipeline_state)
+            # closed at exit before MuJoCo's EGL display is terminated (atexit runs
+            # the handlers last registered first; MuJoCo's was registered at import)
+            atexit.register(self._renderer.close)
+        # the state alone, recomputed by C MuJoCo (MJX's derived fields, e.g. its
+        # mass-matrix layout, are not C MuJoCo's)
+        ps = self.state.pipeline_state
+        for field in ("qpos", "qvel", "ctrl", "mocap_pos", "mocap_quat"):
+            getattr(self._data, field)[:] = np.asarray(getattr(ps, field))
         mujoco.mj_forward(model, self._data)
         self._renderer.update_scene(self._data, camera=-1)
         return self._renderer.render().copy()
 
     def close(self):
         if self._renderer is not None:
+            atexit.unregister(self._renderer.close)
             self._renderer.close()
             self._renderer = None
 

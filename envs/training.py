@@ -119,34 +119,48 @@ def curve_record(curve: list[dict], t0: float, finished: bool) -> dict:
 
 
 def summarize(runs: list[dict]) -> dict:
-    """Per variant: seeds, final success and steps / wall time to 90 % (mean, min, max over seeds;
-    a seed that never reached 90 % counts as its budget and is reported in ``not_reached``)."""
+    """Per variant: seeds, final success and env steps / wall time to 90 % success,
+    first reached and held from then on (mean, min, max over seeds). A goal that
+    some seed did not reach has ``None`` (JSON ``null``) as its mean and max, the
+    min over the seeds that reached it (``None`` if none did), and the count of
+    the others in ``not_reached`` / ``not_held``: a budget is no time to 90 %."""
+
+    def stats(values):
+        reached = [v for v in values if v is not None]
+        every = len(reached) == len(values)
+        return (
+            float(np.mean(reached)) if every and reached else None,
+            (min(reached) if reached else None),
+            (max(reached) if every and reached else None),
+        )
+
     out = {}
     for label in dict.fromkeys(r["label"] for r in runs):
         rs = [r for r in runs if r["label"] == label and r["curve"]]
         if not rs:
             continue
-        budget = max(r["curve"][-1]["step"] for r in rs)
-        steps = [r["steps_to_90"] if r["steps_to_90"] is not None else budget for r in rs]
+        steps = [r["steps_to_90"] for r in rs]
         held = [held_from(r["curve"]) for r in rs]
-        held_steps = [h["step"] if h is not None else budget for h in held]
-        wall = [r["wall_s_to_90"] if r["wall_s_to_90"] is not None else r["wall_s"] for r in rs]
+        held_steps = [h["step"] if h is not None else None for h in held]
+        wall = [r["wall_s_to_90"] if r["steps_to_90"] is not None else None for r in rs]
         final = [r["final_success"] for r in rs]
+        s_mean, s_min, s_max = stats(steps)
+        h_mean, h_min, h_max = stats(held_steps)
         out[label] = {
             "seeds": [r["seed"] for r in rs],
             "finished": all(r["finished"] for r in rs),
             "final_success_mean": float(np.mean(final)),
             "final_success_min": float(np.min(final)),
             "final_success_max": float(np.max(final)),
-            "steps_to_90_mean": float(np.mean(steps)),
-            "steps_to_90_min": int(np.min(steps)),
-            "steps_to_90_max": int(np.max(steps)),
-            "wall_s_to_90_mean": float(np.mean(wall)),
-            "not_reached": sum(r["steps_to_90"] is None for r in rs),
-            # from which evaluation on success stayed >= 90 % (a seed that ended below counts as its budget)
-            "steps_to_90_held_mean": float(np.mean(held_steps)),
-            "steps_to_90_held_min": int(np.min(held_steps)),
-            "steps_to_90_held_max": int(np.max(held_steps)),
+            "steps_to_90_mean": s_mean,
+            "steps_to_90_min": None if s_min is None else int(s_min),
+            "steps_to_90_max": None if s_max is None else int(s_max),
+            "wall_s_to_90_mean": stats(wall)[0],
+            "not_reached": sum(v is None for v in steps),
+            # from which evaluation on success stayed >= 90 %
+            "steps_to_90_held_mean": h_mean,
+            "steps_to_90_held_min": None if h_min is None else int(h_min),
+            "steps_to_90_held_max": None if h_max is None else int(h_max),
             "not_held": sum(h is None for h in held),
         }
     return out

@@ -4,6 +4,7 @@ The functional core is :func:`solve_hierarchy` over :class:`LeastSquares`,
 :class:`Linear`, :class:`Inequality` and :class:`Equality` terms.
 """
 
+from qpjax._startup import enable_compilation_cache as _enable_compilation_cache
 from qpjax._startup import ensure_cpu_flags as _ensure_cpu_flags
 from qpjax._startup import ensure_headless_gl as _ensure_headless_gl
 from qpjax._startup import import_mjx_quietly as _import_mjx_quietly
@@ -11,11 +12,12 @@ from qpjax._startup import import_mjx_quietly as _import_mjx_quietly
 _ensure_cpu_flags()  # before jax initialises its backends
 _ensure_headless_gl()  # before mujoco is imported
 _import_mjx_quietly()
+_enable_compilation_cache()
 
 from qpjax import constraints, errors, models, rotation, sharding, tasks  # noqa: E402
 from qpjax.controllers import AUVCommand, AUVController, KinematicTreeCommand, KinematicTreeController  # noqa: E402
 from qpjax.errors import QpjaxError  # noqa: E402
-from qpjax.solver import (  # noqa: E402  # noqa: E402
+from qpjax.solver import (  # noqa: E402
     Equality,
     HierarchySolution,
     Inequality,

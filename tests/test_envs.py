@@ -50,6 +50,26 @@ def test_render_rgb_array():
     assert img.std() > 5  # the arm is drawn, not a blank frame
 
 
+@pytest.mark.slow
+def test_render_is_quiet_and_exits_cleanly_without_close():
+    """Rendering prints no MuJoCo warning (the frame is C MuJoCo's forward of the
+    state, not MJX's derived fields), and a process that never calls close()
+    exits without a teardown traceback."""
+    import subprocess
+    import sys
+
+    code = (
+        "import qpjax, qpjax.envs, gymnasium as gym\n"
+        "env = gym.make('qpjax/ArmReach-v0', render_mode='rgb_array')\n"
+        "env.reset(seed=0)\n"
+        "print('frame', env.render().std() > 5)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "frame True" in out.stdout
+    assert "WARNING" not in out.stdout + out.stderr and "Traceback" not in out.stderr, out.stdout + out.stderr
+
+
 def test_vector_env_autoreset_and_determinism():
     venv = gymnasium.make_vec("qpjax/AUVStationKeeping-v0", num_envs=3, episode_seconds=0.06)  # 3 steps
     assert venv.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.SAME_STEP

@@ -45,7 +45,7 @@ case "$1" in
   ppo)
     for spec in ${PPO_RUNS:-arm:arm-twist:150 arm:arm-raw:150 auv:auv-twist:110 auv:auv-raw:110}; do  # name:variant:limit_s
       IFS=: read -r name variant limit <<< "$spec"
-      run "$limit" python3 -m benchmarks ppo --variants "$variant" --name "$name" --config full \
+      run "$limit" python3 -m benchmarks ppo --variants "$variant" --name "$name" --config full --out benchmarks/results \
         --seeds ${PPO_SEEDS:-0} ${PPO_TIMESTEPS:+--timesteps $PPO_TIMESTEPS}
     done
     ;;

@@ -12,9 +12,10 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
-from qpjax import rotation
+from qpjax import _startup, rotation
 from qpjax.constraints.base import Constraint
 from qpjax.errors import ConfigurationError, ShapeError
 from qpjax.solver.hierarchy import level_task_errors, levels_by_priority
@@ -68,6 +69,53 @@ def check_params(defaults: dict, params: dict):
                 ds, gs = np.shape(dl), np.shape(gl)
                 if gs != ds and not (ds == () and len(gs) == 1):
                     raise ShapeError(f"params[{name!r}].{field} has shape {gs}; expected {ds}")
+
+
+def _concrete(a) -> bool:
+    return not isinstance(a, jax.core.Tracer)
+
+
+def check_values(params: dict):
+    """Raise for values that are no params, where they are known (not traced):
+    ``active`` outside ``[0, 1]``, a negative weight, a quaternion target of norm
+    below :data:`qpjax.rotation.MIN_QUATERNION_NORM`. Under ``jit``/``vmap`` the
+    same values mark the element invalid (its level is not solved)."""
+    for name, p in params.items():
+        active = getattr(p, "active", None)
+        if active is not None and _concrete(active) and np.any((np.asarray(active) < 0) | (np.asarray(active) > 1)):
+            raise ConfigurationError(f"params[{name!r}].active must be in [0, 1] (0 off, 1 on), got {active}")
+        weight = getattr(p, "weight", None)
+        if weight is not None and _concrete(weight) and np.any(np.asarray(weight) < 0):
+            raise ConfigurationError(f"params[{name!r}].weight must be >= 0, got {weight}")
+        for field in getattr(type(p), "quaternion_fields", ()):
+            q = getattr(p, field)
+            if _concrete(q) and np.all(np.isfinite(q)) and np.sum(np.square(q)) <= rotation.MIN_QUATERNION_NORM**2:
+                raise ConfigurationError(
+                    f"params[{name!r}].{field} = {np.asarray(q)} is no rotation (norm below "
+                    f"{rotation.MIN_QUATERNION_NORM}); pass a unit quaternion [w, x, y, z], e.g. [1, 0, 0, 0]"
+                )
+
+
+def check_data(model: mujoco.MjModel, data) -> None:
+    """Raise unless ``data`` is an ``mjx.Data`` of ``model``'s sizes."""
+    from mujoco import mjx
+
+    if isinstance(data, mujoco.MjData):
+        raise ConfigurationError(
+            "solve takes an mjx.Data, got a mujoco.MjData: pass controller.make_data(d.qpos, d.qvel) "
+            "(or mjx.put_data(model, d))"
+        )
+    if not isinstance(data, mjx.Data):
+        raise ConfigurationError(
+            f"solve takes an mjx.Data (controller.make_data(qpos, qvel)), got {type(data).__name__}"
+        )
+    for field, size in (("qpos", model.nq), ("qvel", model.nv)):
+        shape = np.shape(getattr(data, field))
+        if shape != (size,):
+            raise ShapeError(
+                f"data.{field} has shape {shape}; this model has {field} of shape ({size},) "
+                "(for a batch, jax.vmap the solve over data)"
+            )
 
 
 class ControllerBase:
@@ -153,13 +201,25 @@ class BuiltController:
     """
 
     def __init__(self, builder: ControllerBase, variables: Variables):
-        from qpjax import kinematics
 
         self.ctx, self.spec, self.options, self.variables = builder.ctx, builder.spec, builder.options, variables
         self.model = builder.ctx.model
-        self.mjx_model = kinematics.put_model(kinematics.controller_model(self.model))
+        self._device_model = {}  # jax_enable_x64 -> mjx.Model (its integer and float widths follow the flag)
+        self.mjx_model  # noqa: B018  (put now, for the flag as it is)
         self.frames = tuple(self.ctx.frames.values())
         self._defaults = default_params(self.spec, self.ctx)
+
+    @property
+    def mjx_model(self) -> mjx.Model:
+        """The device copy of the model, put again if ``jax_enable_x64`` changed
+        since (its arrays' widths follow the flag)."""
+        from qpjax import kinematics
+
+        x64 = bool(jax.config.jax_enable_x64)
+        if x64 not in self._device_model:
+            with jax.ensure_compile_time_eval():  # concrete arrays, also when first asked inside a trace
+                self._device_model[x64] = kinematics.put_model(kinematics.controller_model(self.model))
+        return self._device_model[x64]
 
     def init_params(self, dtype: jnp.dtype | type | None = None) -> dict:
         """Default params: ``{name: NamedTuple}`` of arrays (targets at ``qpos0``,
@@ -175,7 +235,7 @@ class BuiltController:
     def _params(self, params: dict, dtype) -> dict:
         """``params`` checked against :meth:`init_params`'s structure, cast to ``dtype``."""
         check_params(self._defaults, params)
-        return jax.tree.map(lambda a: jnp.asarray(a, dtype), params)
+        return as_arrays(params, dtype)
 
     def _safe_inputs(self, params: dict, data: mjx.Data) -> tuple[dict, mjx.Data, dict, jax.Array]:
         """``(params, data, params_finite, state_finite)``: every NaN entry of
@@ -188,12 +248,19 @@ class BuiltController:
         also where the command does not use it). ``params_finite`` says, per
         element, whether its params were finite; the lowering marks those
         elements' rows invalid, so the status is as if the NaN had been seen."""
+        _startup.warn_at_first_solve()
+        check_data(self.model, data)
         dtype = data.qpos.dtype
         params = self._params(params, dtype)
+        check_values(params)
         defaults = as_arrays(self._defaults, dtype)
         finite, safe = {}, {}
         for name, p in params.items():
             ok = jnp.all(jnp.stack([~jnp.any(jnp.isnan(a)) for a in jax.tree.leaves(p)]))
+            # an active flag outside [0, 1] is no flag: the element stays on, invalid
+            in_range = jnp.all((jnp.asarray(p.active) >= 0) & (jnp.asarray(p.active) <= 1))
+            ok &= in_range
+            p = p._replace(active=jnp.where(in_range, p.active, 1.0))
             p = jax.tree.map(lambda a, d: jnp.where(jnp.isnan(a), d, a), p, defaults[name])
             for field in getattr(type(p), "quaternion_fields", ()):  # a zero quaternion is no rotation
                 q_ok = rotation.quaternion_valid(getattr(p, field))
@@ -289,6 +356,12 @@ def make_data(mjx_model: mjx.Model, qpos: jax.Array | None = None, qvel: jax.Arr
     from qpjax import kinematics
 
     d = kinematics.make_data(mjx_model)
+    for name, value, size in (("qpos", qpos, mjx_model.nq), ("qvel", qvel, mjx_model.nv)):
+        if value is not None and np.shape(value) != (size,):
+            raise ShapeError(
+                f"{name} has shape {np.shape(value)}; this model's is ({size},) "
+                "(for a batch, jax.vmap(controller.make_data))"
+            )
     if qpos is not None:
         qpos = jnp.asarray(qpos)
         if jnp.issubdtype(qpos.dtype, jnp.floating) and qpos.dtype != d.qpos.dtype:
@@ -300,7 +373,21 @@ def make_data(mjx_model: mjx.Model, qpos: jax.Array | None = None, qvel: jax.Arr
 
 
 def as_arrays(params: dict, dtype=None) -> dict:
-    dtype = dtype or jnp.zeros(()).dtype  # float32, or float64 under jax_enable_x64
+    """``params`` as jax arrays of ``dtype`` (default: jax's default float). A
+    float64 request without ``jax_enable_x64`` gives float32, with one warning
+    that says so (not one per array)."""
+    default = jnp.zeros(()).dtype  # float32, or float64 under jax_enable_x64
+    dtype = jnp.dtype(dtype or default)
+    if dtype == jnp.float64 and default != jnp.float64:
+        import warnings
+
+        warnings.warn(
+            "float64 params without jax_enable_x64 are float32: set jax.config.update('jax_enable_x64', True) "
+            "(before building the controller) for float64",
+            UserWarning,
+            stacklevel=3,
+        )
+        dtype = jnp.dtype(jnp.float32)
     return jax.tree.map(lambda a: jnp.asarray(a, dtype), params)
 
 
@@ -316,6 +403,24 @@ class LoweredHierarchy(NamedTuple):
     levels: list
     inequalities: list
     equalities: tuple
+
+
+def _element_output(name: str, params, compute):
+    """``compute()``, an element's terms or rows; a shape mismatch inside it (a
+    per-joint or per-row param of the wrong length) raised as a
+    :class:`ShapeError` that names the element and its params' shapes."""
+    try:
+        out = compute()
+        jax.tree.map(lambda a: a, out)  # materialise lazy generators inside the try
+        return list(out) if not hasattr(out, "_fields") else out
+    except (TypeError, ValueError) as e:
+        if isinstance(e, ShapeError) or not any(w in str(e) for w in ("shape", "broadcast", "dimension")):
+            raise
+        shapes = ", ".join(f"{f}={np.shape(v)}" for f, v in zip(params._fields, params))
+        raise ShapeError(
+            f"params[{name!r}] do not fit its rows ({shapes}): a per-joint or per-row value needs one "
+            f"entry per joint or row of the element, as init_params() has. ({e})"
+        ) from None
 
 
 def lower(
@@ -335,7 +440,7 @@ def lower(
     prioritized = []
     for name, entry in spec.tasks.items():
         on = jnp.asarray(params[name].active) > 0
-        for term in entry.task.terms(params[name], state):
+        for term in _element_output(name, params[name], lambda: entry.task.terms(params[name], state)):
             m = term.b.shape[0]
             A = jnp.where(on, variables.assemble(term.blocks, m, dtype), 0.0)
             b = jnp.where(ok(name), term.b, jnp.nan)
@@ -346,7 +451,7 @@ def lower(
     inequalities = []
     for name, c in spec.constraints.items():
         on = jnp.asarray(params[name].active) > 0
-        rows = c.rows(params[name], state)
+        rows = _element_output(name, params[name], lambda: c.rows(params[name], state))
         G = jnp.where(on, variables.assemble(rows.blocks, rows.h.shape[0], dtype), 0.0)
         h = jnp.where(ok(name), rows.h, jnp.nan)
         inequalities.append(Inequality(G, jnp.where(on, h, jnp.inf)))

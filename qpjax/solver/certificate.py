@@ -22,7 +22,7 @@ Along directions of curvature well above the regularisation ``v`` is
 push of the rows on it and ``e_j`` the distance the optimum could lie away: a
 far optimum (which the regularised problem does not reach) is not certified.
 The push counts whatever its size where the extent is finite (a bound of
-``1e12`` is a bound; ``inf`` is none), and above its rounding (100 eps of its
+``1e12`` is a bound; ``inf`` is none), and above its rounding (10 eps of its
 terms) where the coordinate has no bound: its rounding cannot be told from a
 push there, and no bound could be certified otherwise. The bound is taken at ``z`` and at ``z`` on its active rows only
 (an interior point's duals on rows far from their bounds add
@@ -54,7 +54,7 @@ def gap_bound(Q, R, L, q, G, h, w, s, z, lo, hi, x):
     up = jnp.maximum(hi - x, 0.0)
     down = jnp.maximum(x - lo, 0.0)
     Q0 = Q - R
-    eps = 100 * jnp.finfo(w.dtype).eps
+    eps = 10 * jnp.finfo(w.dtype).eps
     cost_scale = 1.0 + jnp.abs(Q0) @ jnp.abs(w) + jnp.abs(q)
 
     def bound(z):

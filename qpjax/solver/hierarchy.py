@@ -357,11 +357,13 @@ def level_costs(levels: Sequence, x: jax.Array) -> jax.Array:
 
 
 def level_task_errors(levels: Sequence, x: jax.Array) -> jax.Array:
-    """``(L,)`` each level's task error at ``x`` (:attr:`HierarchySolution.task_error`;
-    ``inf`` where it is not finite)."""
+    """``(L,)`` each level's task error at ``x``, as :attr:`HierarchySolution.task_error`
+    measures it (non-finite entries of the levels' data count as 0, as the
+    solver sees them)."""
     if isinstance(levels, _TERMS):
         levels = [levels]
-    e = jnp.stack([_task_error(_split_level(lv, k), x) for k, lv in enumerate(levels)])
+    split = [Level(*(_cleaned_terms(group) for group in _split_level(lv, k))) for k, lv in enumerate(levels)]
+    e = jnp.stack([_task_error(lv, _clean(x)) for lv in split])
     return jax.lax.stop_gradient(jnp.where(jnp.isfinite(e), e, jnp.inf))
 
 
