@@ -24,6 +24,15 @@ RESULTS = Path(__file__).resolve().parent / "results"
 RUNS = Path(__import__("os").environ.get("QPJAX_RUNS", Path.home() / ".cache" / "qpjax" / "runs"))
 
 
+def add_out_argument(ap) -> None:
+    """``--out``: the results folder, :data:`RUNS` unless told ``benchmarks/results``."""
+    ap.add_argument(
+        "--out",
+        default=str(RUNS),
+        help=f"results folder (default {RUNS}, or $QPJAX_RUNS; --out benchmarks/results to publish)",
+    )
+
+
 def environment() -> dict:
     dev = jax.devices()[0]
     versions = {}

@@ -14,7 +14,7 @@ import json
 import sys
 from pathlib import Path
 
-from benchmarks.common import RUNS, environment
+from benchmarks.common import add_out_argument, environment
 from benchmarks.train_ppo import EPISODE_SECONDS, VARIANTS, plot, print_summary
 from qpjax.envs import apg, training
 
@@ -28,11 +28,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--num-envs", type=int, default=64)
     ap.add_argument("--learning-rate", type=float, default=1e-3)
     ap.add_argument("--name", default=None, help="result file stem (default: the variant's env)")
-    ap.add_argument(
-        "--out",
-        default=str(RUNS),
-        help=f"results folder (default {RUNS}, or $QPJAX_RUNS; --out benchmarks/results to publish)",
-    )
+    add_out_argument(ap)
     return ap
 
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RUNS, environment
+from benchmarks.common import add_out_argument, environment
 from qpjax.envs import training
 
 # name -> (registered core, keyword arguments of envs.make_core[, PPO overrides])
@@ -121,11 +121,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--config", choices=sorted(training.CONFIGS), default="small")
     ap.add_argument("--timesteps", type=int, default=None, help="override the config's env-step budget")
     ap.add_argument("--name", default=None, help="result file stem (default: the first variant's env)")
-    ap.add_argument(
-        "--out",
-        default=str(RUNS),
-        help=f"results folder (default {RUNS}, or $QPJAX_RUNS; --out benchmarks/results to publish)",
-    )
+    add_out_argument(ap)
     return ap
 
 

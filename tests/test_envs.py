@@ -51,21 +51,17 @@ def test_render_rgb_array():
 
 
 @pytest.mark.slow
-def test_render_is_quiet_and_exits_cleanly_without_close():
+def test_render_is_quiet_and_exits_cleanly_without_close(python_process):
     """Rendering prints no MuJoCo warning (the frame is C MuJoCo's forward of the
     state, not MJX's derived fields), and a process that never calls close()
     exits without a teardown traceback."""
-    import subprocess
-    import sys
-
     code = (
         "import qpjax, qpjax.envs, gymnasium as gym\n"
         "env = gym.make('qpjax/ArmReach-v0', render_mode='rgb_array')\n"
         "env.reset(seed=0)\n"
         "print('frame', env.render().std() > 5)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-3000:]
+    out = python_process(code)
     assert "frame True" in out.stdout
     assert "WARNING" not in out.stdout + out.stderr and "Traceback" not in out.stderr, out.stdout + out.stderr
 

@@ -2,9 +2,6 @@
 :class:`qpjax.QpjaxError` naming the problem and what to pass instead (eager
 values), or an invalid element whose level is not solved (traced values)."""
 
-import subprocess
-import sys
-
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -83,7 +80,7 @@ def test_a_per_joint_param_of_the_wrong_length_is_a_shape_error(arm):
             solve(wrong, d)
 
 
-def test_float64_without_x64_warns_once_and_x64_after_build_works():
+def test_float64_without_x64_warns_once_and_x64_after_build_works(python_process):
     """In a fresh process (the suite runs with x64 on): float64 params without x64
     give one warning, not one per array; enabling x64 after the build works (the
     device model is put again at the new widths) and gives float64 commands."""
@@ -102,7 +99,6 @@ def test_float64_without_x64_warns_once_and_x64_after_build_works():
         "cmd = c.solve(c.init_params(np.float64), c.make_data(np.asarray(c.model.qpos0)))\n"
         "print('status64', int(cmd.status), cmd.joint_velocity.dtype)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-3000:]
+    out = python_process(code)
     assert "warnings 1 True" in out.stdout
     assert "status32 0" in out.stdout and "status64 0 float64" in out.stdout
