@@ -6,8 +6,9 @@ states, targets, limits and gains.
   10/s, home), joint position and velocity limits (``qpjax.scenarios``, form
   ``"2L"``), float32, the whole batch in one jitted ``lax.scan``.
 * mink 1.3 (float64, DAQP, one arm at a time): ``FrameTask`` (position and
-  orientation cost 1) and ``PostureTask`` (cost 0.1, home) on one weighted
-  level, with mink's gain ``α = K dt = 0.1`` (its task error is corrected by
+  orientation cost 1) and ``PostureTask`` (cost 0.1, home; and 1e-4, where
+  its pull on the TCP is below 1 mm) on one weighted level (mink has no
+  hierarchy), with mink's gain ``α = K dt = 0.1`` (its task error is corrected by
   ``α`` a step), ``ConfigurationLimit`` (gain 1: the next position stays in
   range, as qpjax's) and ``VelocityLimit`` at the model's velocity limits.
 
@@ -110,12 +111,12 @@ def qpjax_run(model, q0, pos, quat, ticks):
     return np.asarray(q_end, np.float64), qs, v, extra
 
 
-def mink_run(model, q0, pos, quat, ticks):
+def mink_run(model, q0, pos, quat, ticks, posture_cost=POSTURE_WEIGHT):
     import mink
 
     cfg = mink.Configuration(model)
     frame = mink.FrameTask("tcp", "site", position_cost=1.0, orientation_cost=1.0, gain=GAIN * DT)
-    posture = mink.PostureTask(model, cost=POSTURE_WEIGHT, gain=GAIN * DT)
+    posture = mink.PostureTask(model, cost=posture_cost, gain=GAIN * DT)
     posture.set_target(model.key_qpos[0])
     vmax = np.asarray(model.numeric("velocity_limit").data)
     names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)]
@@ -165,7 +166,7 @@ def main(argv=None):
     ap.add_argument("--arms", type=int, default=512)
     ap.add_argument("--ticks", type=int, default=300)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--systems", default="qpjax,mink", help="comma-separated: qpjax, mink")
+    ap.add_argument("--systems", default="qpjax,mink,mink-light", help="comma-separated: qpjax, mink, mink-light")
     ap.add_argument("--quick", action="store_true", help="print, write no results file")
     args = ap.parse_args(argv)
     from qpjax import models
@@ -174,10 +175,20 @@ def main(argv=None):
     q0, pos, quat = draw(model, args.arms, args.seed)
     env = environment()
     rows = []
-    runs = {"qpjax": ("qpjax 2L (float32)", qpjax_run), "mink": ("mink 1.3 (float64, DAQP)", mink_run)}
+    runs = {
+        "qpjax": ("qpjax 2L (float32)", qpjax_run),
+        "mink": ("mink 1.3 (float64, DAQP), posture cost 0.1", mink_run),
+        # one weighted level: the posture pulls the TCP off its target by ~cost × |q − home|;
+        # at 1e-4 it stands in for the hierarchy's lower level
+        "mink-light": (
+            "mink 1.3 (float64, DAQP), posture cost 1e-4",
+            lambda *a: mink_run(*a, posture_cost=1e-4),
+        ),
+    }
     for name in args.systems.split(","):
         label, run = runs[name]
-        rows.append(summarize(label, model, *run(model, q0, pos, quat, args.ticks), pos, quat))
+        q_end, qs, v, extra = run(model, q0, pos, quat, args.ticks)
+        rows.append(summarize(label, model, q_end, qs, v, pos, quat, extra))
         lines = [
             "# Closed loop: the README's Panda controller beside mink",
             "",
