@@ -8,6 +8,7 @@ A controller subclass decides the variables, the kinematics it computes from
 
 from __future__ import annotations
 
+import warnings
 from typing import TYPE_CHECKING, NamedTuple
 
 import jax
@@ -379,8 +380,6 @@ def as_arrays(params: dict, dtype=None) -> dict:
     default = jnp.zeros(()).dtype  # float32, or float64 under jax_enable_x64
     dtype = jnp.dtype(dtype or default)
     if dtype == jnp.float64 and default != jnp.float64:
-        import warnings
-
         warnings.warn(
             "float64 params without jax_enable_x64 are float32: set jax.config.update('jax_enable_x64', True) "
             "(before building the controller) for float64",
@@ -411,8 +410,7 @@ def _element_output(name: str, params, compute):
     :class:`ShapeError` that names the element and its params' shapes."""
     try:
         out = compute()
-        jax.tree.map(lambda a: a, out)  # materialise lazy generators inside the try
-        return list(out) if not hasattr(out, "_fields") else out
+        return out if hasattr(out, "_fields") else list(out)  # a generator runs inside the try
     except (TypeError, ValueError) as e:
         if isinstance(e, ShapeError) or not any(w in str(e) for w in ("shape", "broadcast", "dimension")):
             raise
