@@ -34,6 +34,17 @@ import jax.numpy as jnp
 from qpjax.solver import linalg, nullspace
 
 
+def row_rank_tolerance(dtype) -> float:
+    """Remainder (rows of unit norm) below which a working row counts as
+    dependent on the rows before it: 1e-4 in float32, ``√eps`` in float64. Rows of
+    the problem as posed that are nearly dependent (joint limits of two joints
+    whose axes a singular configuration aligns, seen through the null space of
+    the tasks above) need a decision finer than the task rows' rank tolerance
+    (1e-3): measured on the 11 unsolved of 1024 states of the 3-level Panda,
+    2 solved at 1e-3, 4 at 3.4e-4, 7 at 1e-4, 6 at 1e-5."""
+    return 1e-4 if jnp.finfo(dtype).bits <= 32 else float(jnp.finfo(dtype).eps) ** 0.5
+
+
 class Refined(NamedTuple):
     """``w (n,)``, ``z (p,)`` (0 off the working set), ``working (p,) bool``, and
     ``found``: the working set's solution is feasible with ``z ≥ 0``."""
@@ -166,6 +177,9 @@ def refine(Q, q, G, h, w0, working, score, iterations: int, rank_tolerance: floa
     p, n = G.shape
     eps = 100 * jnp.finfo(Q.dtype).eps
     tiny = jnp.finfo(Q.dtype).tiny
+    # a row that depends on the working set's (parallel rows, a singular
+    # configuration) is met there only to the rounding of the others'
+    feasibility = jnp.sqrt(jnp.finfo(Q.dtype).eps)
 
     def step(_, carry):
         w, W, best = carry
@@ -174,7 +188,7 @@ def refine(Q, q, G, h, w0, working, score, iterations: int, rank_tolerance: floa
         size = 1.0 + jnp.max(jnp.abs(w), initial=0.0) + jnp.max(jnp.abs(w_eq), initial=0.0)
         # at the working set's optimum where that meets every row (else a row blocks
         # the step there and joins the working set)
-        feasible = jnp.all(G @ w_eq - h <= eps * (1.0 + jnp.abs(h) + jnp.abs(G) @ jnp.abs(w_eq)))
+        feasible = jnp.all(G @ w_eq - h <= feasibility * (1.0 + jnp.abs(h) + jnp.abs(G) @ jnp.abs(w_eq)))
         at_optimum = (jnp.max(jnp.abs(d), initial=0.0) <= jnp.sqrt(eps) * size) & feasible
         negative = W & (z < -eps * (1.0 + jnp.max(jnp.abs(z), initial=0.0)))
         slack = jnp.maximum(h - G @ w, 0.0)

@@ -161,15 +161,17 @@ def reduced_cost(H, g, P, x_base, opts: SolverOptions, n):
     return PHP + PEP + mu * (jnp.eye(n, dtype=H.dtype) - P), P @ (H @ x_base + g), PEP
 
 
-def reduced_rows(G_x, h_x, P, x_base, opts: SolverOptions):
-    """The rows ``G x ≤ h`` in ``u``: ``G_x P u ≤ h_x − G_x x_base``. A row that the
-    null space holds constant (``|G_i P| ≤ rank_tolerance``) is ``0 u ≤ 1``: a row
-    without an interior in ``u``; the answer is checked against it in ``x``."""
+def reduced_rows(G_x, h_x, P, x_base):
+    """The rows ``G x ≤ h`` in ``u`` for the interior point: ``G_x P u ≤ h_x − G_x x_base``
+    as they are (a short row pulls the start as little as it weighs). A row
+    that the null space holds constant to rounding (``‖G_i P‖ ≤ √eps``, as
+    :func:`posed_rows` decides) is ``0 u ≤ 1``; the answer is checked against
+    it in ``x``."""
     h = h_x - G_x @ x_base
     if P is None:
         return G_x, h
     G = G_x @ P
-    held = jnp.max(jnp.abs(G), axis=1, initial=0.0) <= opts.rank_tolerance
+    held = jnp.sqrt(jnp.sum(G * G, axis=1)) <= jnp.sqrt(jnp.finfo(G.dtype).eps)
     return jnp.where(held[:, None], 0.0, G), jnp.where(held, 1.0, h)
 
 
@@ -186,7 +188,12 @@ def posed_rows(G_x, h_x, P, x_base):
     norm = jax.lax.stop_gradient(jnp.sqrt(jnp.sum(G * G, axis=1)))
     keep = norm > jnp.sqrt(jnp.finfo(G.dtype).eps)
     scale = jnp.where(keep, 1.0 / jnp.where(keep, norm, 1.0), 0.0)
-    return G * scale[:, None], jnp.where(keep, h * scale, 1.0), scale
+    G = G * scale[:, None]
+    if P is not None:
+        # projected again: the rounding of P, which the scaling magnified for a
+        # short row, would otherwise leave the row a component across null(P)
+        G = G @ P
+    return G, jnp.where(keep, h * scale, 1.0), scale
 
 
 def relative_gap(lv, gap, sigma, x):
@@ -283,7 +290,7 @@ def solve_level_nullspace(opts: SolverOptions, lv: Level, task_rows, held, glob_
         x_b = x_E + pinv_K @ t
     Q_F, q_F, _ = reduced_cost(H, g, P, x_b, opts, n)
     Q_F, q_F, sigma = normalize_cost(Q_F, q_F)
-    G_F, h_F = reduced_rows(G_x, h_x, P, x_b, opts)
+    G_F, h_F = reduced_rows(G_x, h_x, P, x_b)
     sol = solve_qp(
         Q_F,
         q_F,
@@ -327,15 +334,16 @@ def solve_level_nullspace(opts: SolverOptions, lv: Level, task_rows, held, glob_
         working = working.at[idx].set(working[idx] | ((chosen > 0) & (z_held >= 0)))
 
     # 2. active-set refinement of the problem as posed
+    row_rank = active_set.row_rank_tolerance(dtype)
     found = jnp.bool_(False)
     x_ref, z_ref = x_ipm, z_ipm
     if G_x.shape[0] > 0:
         steps = REFINE_ITERATIONS if held is not None else REFINE_ITERATIONS_UNHELD
-        ref = active_set.refine(Q_E, q_E, G_E, h_E, x_ipm - x_E, working, z_ipm, steps, opts.rank_tolerance)
+        ref = active_set.refine(Q_E, q_E, G_E, h_E, x_ipm - x_E, working, z_ipm, steps, row_rank)
         found = ref.found
         # its derivatives at the working set found
         W = jax.lax.stop_gradient(jnp.where(found, ref.working, False))
-        w_ref = active_set.refined_solution(Q_E, q_E, G_E, h_E, W, z_ipm, opts.rank_tolerance, ref.w)
+        w_ref = active_set.refined_solution(Q_E, q_E, G_E, h_E, W, z_ipm, row_rank, ref.w)
         x_ref, z_ref = x_E + w_ref, ref.z
 
     # 3. certificates; the first candidate that passes is the answer
