@@ -46,7 +46,7 @@ def panda_controller(
         dt: control period (s): velocity limits become bounds on ``q̇``, position
             limits on ``q + q̇ dt``.
         iterations: interior-point iterations a level.
-        backend: the level solver (``"ipm"`` or ``"qpax"``).
+        backend: the level solver (``"ipm"``, ``"pallas"`` or ``"qpax"``).
         model: the ``MjModel`` (default ``models.panda()``).
     """
     if form not in PANDA_FORMS:
@@ -125,12 +125,15 @@ def panda_inputs(
     return params, data
 
 
-def rov_controller(*, dt: float = 0.02, iterations: int = 20) -> tuple[mujoco.MjModel, BuiltAUVController]:
+def rov_controller(
+    *, dt: float = 0.02, iterations: int = 20, backend: str = "ipm"
+) -> tuple[mujoco.MjModel, BuiltAUVController]:
     """``(model, built controller)``: the shipped 8-thruster ROV (``models.load("rov8")``),
     ``BodyPoseTask("hull")`` at level 0 (selected to depth, roll and pitch by
-    :func:`rov_inputs`), ``BodyVelocityTask`` in the hull frame at level 1, thrust limits."""
+    :func:`rov_inputs`), ``BodyVelocityTask`` in the hull frame at level 1, thrust limits;
+    ``backend`` the level solver (:class:`qpjax.SolverOptions`)."""
     model = models.load("rov8")
-    ctrl = AUVController(model, vehicle="hull", dt=dt, options=SolverOptions(iterations=iterations))
+    ctrl = AUVController(model, vehicle="hull", dt=dt, options=SolverOptions(iterations=iterations, backend=backend))
     ctrl.add_task("attitude", tasks.BodyPoseTask("hull"), priority=0)
     ctrl.add_task("motion", tasks.BodyVelocityTask("hull", reference="hull"), priority=1)
     ctrl.add_constraint("limits", constraints.ThrustLimitConstraint())

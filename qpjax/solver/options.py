@@ -72,7 +72,10 @@ class SolverOptions:
         backend: the level QP solver. ``"ipm"`` (default): qpjax's own
             fixed-iteration predictor-corrector interior point, unrolled for small
             dense QPs (:mod:`qpjax.solver.ipm`; ``benchmarks/peers.py`` has the
-            numbers). ``"qpax"``: qpax's explicit backend, the reference (and the
+            numbers). ``"pallas"``: the same interior point as one Pallas kernel
+            over the batch (:mod:`qpjax.solver.pallas_ipm`: Triton on GPUs,
+            interpret mode elsewhere), fixed iteration count only.
+            ``"qpax"``: qpax's explicit backend, the reference (and the
             solver used for a level with both equalities and inequalities,
             which only the ``"band"`` method produces).
         freeze_active: (``"nullspace"``) a global inequality row strongly
@@ -98,7 +101,7 @@ class SolverOptions:
     rank_tolerance: float | None = None
     band: float | None = None
     gradient_kappa: float | None = None
-    backend: Literal["ipm", "qpax"] = "ipm"
+    backend: Literal["ipm", "pallas", "qpax"] = "ipm"
     gradient: Literal["active_set", "relaxed"] = "active_set"
     freeze_active: bool = True
     active_tolerance: float = 1e-3
@@ -108,8 +111,10 @@ class SolverOptions:
             raise ConfigurationError(f"method must be 'nullspace' or 'band', got {self.method!r}")
         if not isinstance(self.iterations, int) or self.iterations < 1:
             raise ConfigurationError(f"iterations must be a positive int, got {self.iterations!r}")
-        if self.backend not in ("ipm", "qpax"):
-            raise ConfigurationError(f"backend must be 'ipm' or 'qpax', got {self.backend!r}")
+        if self.backend not in ("ipm", "pallas", "qpax"):
+            raise ConfigurationError(f"backend must be 'ipm', 'pallas' or 'qpax', got {self.backend!r}")
+        if self.backend == "pallas" and self.tolerance is not None:
+            raise ConfigurationError("backend='pallas' runs a fixed iteration count: leave tolerance None")
         if self.gradient not in ("active_set", "relaxed"):
             raise ConfigurationError(f"gradient must be 'active_set' or 'relaxed', got {self.gradient!r}")
         for f in fields(self):

@@ -179,16 +179,27 @@ def _active_set_adjoint(Q, G, s, z, g, rank_tolerance):
     return dx, dlam_t, jnp.where(active, z, 0.0)
 
 
-@partial(jax.custom_vjp, nondiff_argnums=(4, 5, 6, 7))
-def _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance):
+def _interior_point(Q, q, G, h, iterations, tolerance, kernel):
+    """The interior point's iterate: the XLA loop of :mod:`qpjax.solver.ipm`, or
+    with ``kernel`` the same steps as one Pallas kernel over the batch
+    (:mod:`qpjax.solver.pallas_ipm`; fixed iteration count only)."""
+    if kernel:
+        from qpjax.solver import pallas_ipm  # jax.experimental.pallas only where selected
+
+        return pallas_ipm.solve(Q, q, G, h, iterations)
+    return ipm.solve(Q, q, G, h, iterations, tolerance)
+
+
+@partial(jax.custom_vjp, nondiff_argnums=(4, 5, 6, 7, 8))
+def _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance, kernel):
     Q = 0.5 * (Q + Q.T)  # as qpax does: the cost sees the symmetric part of Q only
-    st = ipm.solve(Q, q, G, h, iterations, tolerance)
+    st = _interior_point(Q, q, G, h, iterations, tolerance, kernel)
     return QPSolution(st.x, st.s, st.z, jnp.zeros((0,), Q.dtype))
 
 
-def _solve_ipm_fwd(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance):
+def _solve_ipm_fwd(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance, kernel):
     Q = 0.5 * (Q + Q.T)
-    st = ipm.solve(Q, q, G, h, iterations, tolerance)
+    st = _interior_point(Q, q, G, h, iterations, tolerance, kernel)
     sol = QPSolution(st.x, st.s, st.z, jnp.zeros((0,), Q.dtype))
     if kappa is None:
         return sol, (G, st.x, st.s, st.z, Q)
@@ -201,7 +212,7 @@ def _solve_ipm_fwd(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance):
     return sol, (G, xr, sr, zr, Q)
 
 
-def _solve_ipm_bwd(iterations, tolerance, kappa, rank_tolerance, res, cotangent):
+def _solve_ipm_bwd(iterations, tolerance, kappa, rank_tolerance, kernel, res, cotangent):
     """As :func:`_solve_ineq_bwd` without equalities. ``kappa=None``: the exact
     active-set adjoint (:func:`_active_set_adjoint`); else ``H dx = −ḡ`` with
     ``H = Q + Gᵀ diag(z/s) G`` at the point relaxed to ``s∘z = κ`` and
@@ -246,14 +257,17 @@ def solve_qp(
         kappa: complementarity relaxation used for gradients; None: the exact
             active-set gradient (``backend="ipm"``; qpax then relaxes to 1e-8).
         proximal: ``ρ`` added to the diagonal of ``Q`` so that it factors.
-        backend: ``"ipm"`` or ``"qpax"`` (module docstring).
+        backend: ``"ipm"``, ``"pallas"`` (the same interior point as one Pallas
+            kernel over the batch; with ``tolerance`` set, the XLA loop) or
+            ``"qpax"`` (module docstring).
         rank_tolerance: of the active rows, for the active-set gradient.
     """
     if G.shape[0] == 0:
         return _kkt_solve(Q, q, C, d, proximal)
     Q = linalg.add_diagonal(Q, proximal)
-    if backend == "ipm" and C.shape[0] == 0:
-        return _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance)
+    if backend in ("ipm", "pallas") and C.shape[0] == 0:
+        kernel = backend == "pallas" and tolerance is None
+        return _solve_ipm(Q, q, G, h, iterations, tolerance, kappa, rank_tolerance, kernel)
     return _solve_ineq(Q, q, G, h, C, d, iterations, tolerance, 1e-8 if kappa is None else kappa)
 
 
