@@ -37,7 +37,7 @@ from qpjax.envs.arm_reach import ArmReach
 from qpjax.envs.auv_station_keeping import AUVStationKeeping
 from qpjax.envs.common import TaskEnv
 from qpjax.envs.state import State
-from qpjax.errors import ConfigurationError
+from qpjax.errors import ArgumentTypeError, ConfigurationError
 
 
 class ArmTwistLayer:
@@ -189,7 +189,7 @@ class TaskSpaceEnv:
     def __init__(self, env, layer, **layer_kwargs):
         self.env = env
         if not isinstance(env, TaskEnv):
-            raise TypeError(
+            raise ArgumentTypeError(
                 "TaskSpaceEnv takes a task env (qpjax.envs.ArmReach, qpjax.envs.AUVStationKeeping), "
                 f"got {type(env).__name__}"
             )

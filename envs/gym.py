@@ -29,7 +29,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 import qpjax
-from qpjax.errors import ConfigurationError, ShapeError
+from qpjax.errors import ConfigurationError, ShapeError, UsageError
 
 
 def _boxes(env):
@@ -68,7 +68,7 @@ class GymEnv(gymnasium.Env):
 
     def step(self, action):
         if self.state is None:
-            raise RuntimeError("call reset() before step()")
+            raise UsageError("call reset() before step()")
         action = np.asarray(action, np.float32)
         if action.shape != self.action_space.shape:
             raise ShapeError(f"action has shape {action.shape}; expected {self.action_space.shape}")
@@ -170,7 +170,7 @@ class GymVectorEnv(gymnasium.vector.VectorEnv):
 
     def step(self, actions):
         if self.state is None:
-            raise RuntimeError("call reset() before step()")
+            raise UsageError("call reset() before step()")
         actions = jnp.asarray(actions, self.state.obs.dtype)
         if actions.shape != self.action_space.shape:
             raise ShapeError(f"actions have shape {actions.shape}; expected {self.action_space.shape}")

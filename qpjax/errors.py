@@ -1,10 +1,17 @@
-"""The errors qpjax raises for bad input, all caught by ``except ValueError``.
+"""The errors qpjax raises, all :class:`QpjaxError` (a ``ValueError``).
 
 * :class:`ConfigurationError`: a task, constraint, option or param that is not
-  valid (a name, a range, a missing task), with the valid choices listed.
+  valid (a name, a range, a negative weight, a missing task), with the valid
+  choices listed.
 * :class:`ModelError`: the MuJoCo model lacks what was asked of it (a body,
   joint, site actuator or limit), with the model's valid names listed.
 * :class:`ShapeError`: an array of the wrong shape or structure.
+* :class:`ArgumentTypeError`: an argument of the wrong type (also a ``TypeError``).
+* :class:`UsageError`: a call out of order: a built controller changed, an
+  environment stepped before its reset (also a ``RuntimeError``).
+
+Nothing else is raised on purpose: ``tests/test_errors.py`` reads every
+``raise`` of ``qpjax/`` and ``envs/``.
 """
 
 
@@ -22,3 +29,11 @@ class ModelError(QpjaxError):
 
 class ShapeError(QpjaxError):
     """An array of the wrong shape or pytree structure."""
+
+
+class ArgumentTypeError(QpjaxError, TypeError):
+    """An argument of the wrong type (a ``MjData`` where an ``mjx.Data`` goes)."""
+
+
+class UsageError(QpjaxError, RuntimeError):
+    """A call out of order: a built controller changed, a step before a reset."""

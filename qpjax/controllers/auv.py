@@ -33,7 +33,7 @@ from mujoco import mjx
 from qpjax import kinematics
 from qpjax.context import VehicleContext, VehicleState
 from qpjax.controllers.base import BuiltController, ControllerBase, LoweredHierarchy, lower, used_variables
-from qpjax.errors import ConfigurationError
+from qpjax.errors import ArgumentTypeError, ConfigurationError
 from qpjax.solver.hierarchy import solve_hierarchy
 from qpjax.solver.linalg import full_precision
 from qpjax.solver.options import SolverOptions
@@ -80,7 +80,7 @@ class AUVController(ControllerBase):
         options: SolverOptions = SolverOptions(),
     ) -> None:
         if not isinstance(model, mujoco.MjModel):
-            raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
+            raise ArgumentTypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         if not (isinstance(dt, (int, float)) and dt > 0):
             raise ConfigurationError(f"dt must be a positive number of seconds, got {dt!r}")
         th = kinematics.vehicle_thrusters(model, vehicle, thrusters)

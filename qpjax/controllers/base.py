@@ -18,7 +18,7 @@ import numpy as np
 
 from qpjax import _startup, rotation
 from qpjax.constraints.base import Constraint
-from qpjax.errors import ConfigurationError, ShapeError
+from qpjax.errors import ArgumentTypeError, ConfigurationError, ShapeError, UsageError
 from qpjax.solver.hierarchy import level_task_errors, levels_by_priority
 from qpjax.solver.options import SolverOptions
 from qpjax.solver.status import Status
@@ -126,7 +126,7 @@ class ControllerBase:
 
     def __init__(self, ctx, options: SolverOptions):
         if not isinstance(options, SolverOptions):
-            raise TypeError(f"options must be a qpjax.SolverOptions, got {type(options).__name__}")
+            raise ArgumentTypeError(f"options must be a qpjax.SolverOptions, got {type(options).__name__}")
         self.ctx = ctx
         self.options = options
         self.spec = ControllerSpec()
@@ -134,7 +134,7 @@ class ControllerBase:
 
     def _check_open(self):
         if self._built:
-            raise RuntimeError("the controller is built; its structure is static. Make a new one to change it")
+            raise UsageError("the controller is built; its structure is static. Make a new one to change it")
 
     def _check_variable(self, who: str, var: str):
         if var not in self.allowed_variables:
@@ -149,7 +149,7 @@ class ControllerBase:
         self._check_open()
         self.spec.check_name(name)
         if not isinstance(task, Task):
-            raise TypeError(f"task {name!r} must be a qpjax.tasks.Task, got {type(task).__name__}")
+            raise ArgumentTypeError(f"task {name!r} must be a qpjax.tasks.Task, got {type(task).__name__}")
         if isinstance(priority, bool) or not isinstance(priority, (int, np.integer)) or priority < 0:
             raise ConfigurationError(
                 f"task {name!r}: priority must be an int >= 0 (0 is the highest), got {priority!r}"
@@ -170,7 +170,7 @@ class ControllerBase:
         self._check_open()
         self.spec.check_name(name)
         if not isinstance(constraint, Constraint):
-            raise TypeError(
+            raise ArgumentTypeError(
                 f"constraint {name!r} must be a qpjax.constraints.Constraint, got {type(constraint).__name__}"
             )
         for var in constraint.variables:

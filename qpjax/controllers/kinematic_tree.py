@@ -42,7 +42,7 @@ from qpjax import kinematics
 from qpjax.constraints.joint import JointForceConstraint
 from qpjax.context import BuildContext, State
 from qpjax.controllers.base import BuiltController, ControllerBase, LoweredHierarchy, lower, used_variables
-from qpjax.errors import ConfigurationError
+from qpjax.errors import ArgumentTypeError, ConfigurationError
 from qpjax.solver import linalg
 from qpjax.solver.hierarchy import solve_hierarchy
 from qpjax.solver.linalg import full_precision
@@ -95,7 +95,7 @@ class KinematicTreeController(ControllerBase):
         options: SolverOptions = SolverOptions(),
     ) -> None:
         if not isinstance(model, mujoco.MjModel):
-            raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
+            raise ArgumentTypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         if not (isinstance(dt, (int, float)) and dt > 0):
             raise ConfigurationError(f"dt must be a positive number of seconds, got {dt!r}")
         if not (velocity_output or force_output):

@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from qpjax.errors import ConfigurationError, ShapeError
+from qpjax.errors import ArgumentTypeError, ConfigurationError, ShapeError
 from qpjax.solver.level import Level, level_cost, solve_level_band, solve_level_nullspace, stack
 from qpjax.solver.level import held_rows as _held_rows
 from qpjax.solver.linalg import full_precision
@@ -87,7 +87,7 @@ def _split_level(level, index) -> Level:
     terms = (level,) if isinstance(level, _TERMS) else tuple(level)
     for t in terms:
         if not isinstance(t, _TERMS):
-            raise TypeError(
+            raise ArgumentTypeError(
                 f"level {index}: expected LeastSquares, Linear, Inequality or Equality, got {type(t).__name__}"
             )
     pick = lambda cls: tuple(t for t in terms if isinstance(t, cls))
@@ -262,7 +262,7 @@ def solve_hierarchy(
     inequalities, equalities = tuple(inequalities), tuple(equalities)
     for t in inequalities + equalities:
         if not isinstance(t, (Inequality, Equality)):
-            raise TypeError(f"global constraints must be Inequality or Equality, got {type(t).__name__}")
+            raise ArgumentTypeError(f"global constraints must be Inequality or Equality, got {type(t).__name__}")
     n = _check(split, inequalities, equalities)
     arrays = [a for lv in split for t in lv.costs + lv.linear + lv.inequalities + lv.equalities for a in t] + [
         a for t in inequalities + equalities for a in t

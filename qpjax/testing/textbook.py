@@ -41,6 +41,7 @@ import quadprog
 from numpy.typing import ArrayLike
 from scipy import sparse
 
+from qpjax.errors import ConfigurationError, ShapeError
 from qpjax.solver.terms import Equality, Inequality, LeastSquares, Linear
 
 Term = LeastSquares | Linear | Inequality | Equality
@@ -93,7 +94,7 @@ def level_cost(level: Level, x: ArrayLike) -> float:
 def _dimension(terms: Sequence[Term]) -> int:
     for t in terms:
         return int(np.shape(t.c if isinstance(t, Linear) else t[0])[-1])
-    raise ValueError("a hierarchy without terms has no dimension")
+    raise ShapeError("a hierarchy without terms has no dimension")
 
 
 def _stack(pairs: list[tuple[np.ndarray, np.ndarray]], n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -286,7 +287,7 @@ def level_optimum(
     levels = _as_levels(levels)
     n = _dimension([t for lv in levels for t in lv] + list(inequalities) + list(equalities))
     if k > 0 and handed is None:
-        raise ValueError("level k > 0 needs the point handed by level k - 1")
+        raise ConfigurationError("level k > 0 needs the point handed by level k - 1")
     handed = None if k == 0 else _f64(handed)
     size = 0.0 if handed is None else float(np.linalg.norm(handed))
     x_p, N, consistent = _null_space(*_equalities(levels, k, equalities, handed, n), rank_rtol, eq_rtol, size)
