@@ -28,6 +28,11 @@ SUITES = {
         "hierarchy_throughput",
         "solve_hierarchy alone on a 2-level arm-shaped problem, float32 and float64, beside DAQP",
     ),
+    "kernel": (
+        "benchmarks.kernel_throughput",
+        "kernel_throughput",
+        "the level solve as one Pallas kernel beside the XLA path in the shipped controllers (GPU)",
+    ),
     "mink-warp": ("benchmarks.mink_warp_peer", "mink_warp", "mink-warp's constrained solver beside qpjax (GPU)"),
     "compile": ("benchmarks.compile_times", "compile_times", "trace and XLA compile time of the Panda controllers"),
     "profile": ("benchmarks.profile_device", "profile", "kernel profile of a batched controller solve"),

@@ -8,7 +8,7 @@ device's streams: kernels per call, device time per call and per solve, and
 the kernels that take most of it. On the CPU the "device" is XLA's CPU
 thunks (the same summary, for a dry run).
 
-    python -m benchmarks.profile_device --batch 16384 --levels 1L 2L
+    python -m benchmarks.profile_device --batch 16384 --levels 1L 2L [--backends ipm pallas]
 
 Results: ``benchmarks/results/profile_<device>.{json,md}``.
 """
@@ -48,8 +48,8 @@ def device_events(trace_dir: str):
     ]
 
 
-def profile(levels: str, batch: int, calls: int):
-    _, c = panda_controller(levels)
+def profile(levels: str, batch: int, calls: int, backend: str = "ipm"):
+    _, c = panda_controller(levels, backend=backend)
     params, data = panda_inputs(c, batch)
     solve = jax.jit(jax.vmap(c.solve))
     jax.block_until_ready(solve(params, data))  # compile outside the trace
@@ -65,7 +65,7 @@ def profile(levels: str, batch: int, calls: int):
     total = sum(v[1] for v in per_name.values())
     top = sorted(per_name.items(), key=lambda kv: -kv[1][1])[:25]
     row = {
-        "controller": levels,
+        "controller": levels if backend == "ipm" else f"{levels} ({backend})",
         "batch": batch,
         "calls": calls,
         "kernels_per_call": len(events) / calls,
@@ -91,6 +91,7 @@ def main(argv=None):
     ap.add_argument("--batch", type=int, default=16384)
     ap.add_argument("--levels", nargs="+", default=["1L", "2L"])
     ap.add_argument("--calls", type=int, default=5)
+    ap.add_argument("--backends", nargs="+", default=["ipm"], help="level solvers: ipm (XLA), pallas (the kernel)")
     args = ap.parse_args(argv)
     env = environment()
     rows = []
@@ -102,7 +103,8 @@ def main(argv=None):
         "",
     ]
     for levels in args.levels:
-        rows.append(profile(levels, args.batch, args.calls))
+        for backend in args.backends:
+            rows.append(profile(levels, args.batch, args.calls, backend))
         save("profile", {"environment": env, "rows": rows}, "\n".join(lines) + "\n", quiet=True)
     lines += markdown_table(
         rows,

@@ -232,26 +232,30 @@ def test_block_must_be_a_power_of_two():
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario", ["panda-2L", "rov"])
 def test_controller_with_the_kernel_gives_the_xla_commands(scenario):
-    """The shipped controllers with ``backend="pallas"`` (interpret mode here) send the
-    XLA path's commands with the same statuses, float32."""
+    """The shipped controllers with ``backend="pallas"`` (interpret mode here) give the
+    XLA path's statuses and per-level task errors, float32 1e-5. The Panda's optimum
+    is unique (the posture level takes the redundancy): its joint velocities agree to
+    1e-5. The ROV's 8 thrusters make a 6-D wrench and no level prices the rest, so its
+    optimum is unique only in the wrench ``B f`` it makes: that agrees to 1e-5."""
     from qpjax.scenarios import panda_controller, panda_inputs, rov_controller, rov_inputs
 
-    batch = 12
-    out = {}
+    batch = 32
+    out, wrench = {}, {}
     for backend in ("ipm", "pallas"):
         if scenario == "rov":
             _, c = rov_controller(backend=backend)
             params, data = rov_inputs(c, batch)
+            out[backend] = jax.jit(jax.vmap(c.solve))(params, data)
+            B = jax.jit(jax.vmap(lambda d, c=c: c.kinematics(d).B))(data)
+            wrench[backend] = np.einsum("bij,bj->bi", np.asarray(B), np.asarray(out[backend].joint_force))
         else:
             _, c = panda_controller("2L", backend=backend)
             params, data = panda_inputs(c, batch)
-        out[backend] = jax.jit(jax.vmap(c.solve))(params, data)
+            out[backend] = jax.jit(jax.vmap(c.solve))(params, data)
+            wrench[backend] = np.asarray(out[backend].joint_velocity)
     ref, got = out["ipm"], out["pallas"]
     np.testing.assert_array_equal(np.asarray(got.status), np.asarray(ref.status))
     assert np.mean(np.asarray(ref.status) == 0) >= 0.9
-    for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(ref)):  # the commands, their errors
-        a, b = np.asarray(a), np.asarray(b)
-        if np.issubdtype(b.dtype, np.floating):
-            assert np.all(np.abs(a - b) <= 1e-5 * np.maximum(1.0, np.abs(b))), np.max(np.abs(a - b))
-        else:
-            np.testing.assert_array_equal(a, b)
+    close = lambda a, b: np.all(np.abs(a - b) <= 1e-5 * np.maximum(1.0, np.abs(b)))
+    assert close(np.asarray(got.task_error), np.asarray(ref.task_error))
+    assert close(wrench["pallas"], wrench["ipm"]), np.max(np.abs(wrench["pallas"] - wrench["ipm"]))

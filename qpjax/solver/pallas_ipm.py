@@ -349,7 +349,15 @@ def _pad_problems(Q, q, G, h, p_pad: int, B_pad: int):
 
 
 def solve_batched(
-    Q, q, G, h, iterations: int, *, block: int = BLOCK, num_warps: int = NUM_WARPS, interpret: bool | None = None
+    Q,
+    q,
+    G,
+    h,
+    iterations: int,
+    *,
+    block: int | None = None,
+    num_warps: int | None = None,
+    interpret: bool | None = None,
 ) -> IPMState:
     """``jax.vmap(ipm.solve)(Q, q, G, h, iterations)`` (``tolerance=None``) by one
     ``pallas_call`` over blocks of ``block`` problems.
@@ -358,8 +366,8 @@ def solve_batched(
         Q: ``(B, n, n)`` symmetric positive definite, q: ``(B, n)``, G: ``(B, p, n)``,
             h: ``(B, p)``, ``p ≥ 1``, one float dtype.
         iterations: predictor-corrector steps (static).
-        block: problems per program, a power of two.
-        num_warps: Triton warps per program.
+        block: problems per program, a power of two (None: :data:`BLOCK`).
+        num_warps: Triton warps per program (None: :data:`NUM_WARPS`).
         interpret: run the kernel body as jax ops (None: :data:`INTERPRET`, and
             if that is None, when the default backend is not a GPU).
 
@@ -367,6 +375,8 @@ def solve_batched(
         ``IPMState(x (B, n), s (B, p), z (B, p))``.
     """
     B, p, n = G.shape
+    block = BLOCK if block is None else block
+    num_warps = NUM_WARPS if num_warps is None else num_warps
     if block < 1 or block & (block - 1):
         raise ConfigurationError(f"block must be a power of two, got {block}")
     if p < 1:
@@ -435,12 +445,22 @@ def _solver(iterations: int, block: int, num_warps: int, interpret: bool | None)
 
 
 def solve(
-    Q, q, G, h, iterations: int, *, block: int = BLOCK, num_warps: int = NUM_WARPS, interpret: bool | None = None
+    Q,
+    q,
+    G,
+    h,
+    iterations: int,
+    *,
+    block: int | None = None,
+    num_warps: int | None = None,
+    interpret: bool | None = None,
 ) -> IPMState:
     """``ipm.solve(Q, q, G, h, iterations)`` (``tolerance=None``) for ONE problem
     (``Q (n, n)``, ``q (n,)``, ``G (p, n)``, ``h (p,)``) by the kernel: under
     ``jax.vmap`` (nested too; unbatched arguments are broadcast) the whole batch
     is one :func:`solve_batched` call; unbatched, a batch of one."""
     dtype = jnp.result_type(Q, q, G, h)
+    block = BLOCK if block is None else block
+    num_warps = NUM_WARPS if num_warps is None else num_warps
     one, _ = _solver(iterations, block, num_warps, interpret)
     return one(*(jnp.asarray(a, dtype) for a in (Q, q, G, h)))
