@@ -142,7 +142,7 @@ def controller_fuzz(states, seed):
         )
     rov = models.load("rov8")
     ctrl = qpjax.AUVController(rov, vehicle="hull", dt=0.02)
-    ctrl.add_task("pose", tasks.BodyPoseTask("hull"), priority=0)
+    ctrl.add_task("pose", tasks.VehiclePoseTask("hull"), priority=0)
     ctrl.add_task("least", tasks.LeastThrustTask(), priority=1, weight=1e-3)
     ctrl.add_constraint("thrust", constraints.ThrustLimitConstraint())
     out.append(("rov8", ctrl.build(), ("q", "v", "t"), ("pose", "position_target")))

@@ -133,11 +133,11 @@ class AUVVelocityLayer:
         ctrl = qpjax.AUVController(
             env.model, vehicle="hull", dt=env.control_dt, options=qpjax.SolverOptions(iterations=iterations)
         )
-        ctrl.add_task("level", tasks.BodyPoseTask("hull"), priority=0)
+        ctrl.add_task("level", tasks.VehiclePoseTask("hull"), priority=0)
         task = (
-            tasks.BodyVelocityTask("hull", reference="hull")
+            tasks.VehicleVelocityTask("hull", reference="hull")
             if mode == "velocity"
-            else tasks.BodyForceTask("hull", reference="hull")
+            else tasks.VehicleForceTask("hull", reference="hull")
         )
         ctrl.add_task("motion", task, priority=1)
         ctrl.add_task("least", tasks.LeastThrustTask(), priority=2, weight=1e-3)
@@ -174,7 +174,7 @@ class AUVVelocityLayer:
         p["level"] = p["level"]._replace(position_target=data.xpos[self.body], orientation_target=heading)
         p["motion"] = p["motion"]._replace(target=target)
         cmd = self.controller.solve(p, data)
-        return cmd.joint_force, cmd
+        return cmd.thrust, cmd
 
 
 class TaskSpaceEnv:

@@ -24,8 +24,8 @@ def main():
     model = models.load("rov8")
     model.opt.wind[:] = [0.0, 0.2, 0.0]  # a cross current
     ctrl = qpjax.AUVController(model, vehicle="hull", dt=0.02)
-    ctrl.add_task("attitude", tasks.BodyPoseTask("hull"), priority=0)  # depth, roll, pitch
-    ctrl.add_task("motion", tasks.BodyVelocityTask("hull", reference="hull"), priority=1)  # surge, yaw
+    ctrl.add_task("attitude", tasks.VehiclePoseTask("hull"), priority=0)  # depth, roll, pitch
+    ctrl.add_task("motion", tasks.VehicleVelocityTask("hull", reference="hull"), priority=1)  # surge, yaw
     ctrl.add_task("least", tasks.LeastThrustTask(), priority=2, weight=1e-3)
     ctrl.add_constraint("limits", constraints.ThrustLimitConstraint())
     controller = ctrl.build()
@@ -48,7 +48,7 @@ def main():
         cmd = controller.solve(p, d)
         d = controller.apply(d, cmd)
         d = mjx.step(mm, mjx.step(mm, d))
-        return d, (d.qpos, d.qvel, cmd.joint_force, cmd.status)
+        return d, (d.qpos, d.qvel, cmd.thrust, cmd.status)
 
     d0 = controller.make_data(qpos=np.array([0, 0, -1.0, 1, 0, 0, 0]))
     print(

@@ -129,13 +129,13 @@ def rov_controller(
     *, dt: float = 0.02, iterations: int = 20, backend: str = "ipm"
 ) -> tuple[mujoco.MjModel, BuiltAUVController]:
     """``(model, built controller)``: the shipped 8-thruster ROV (``models.load("rov8")``),
-    ``BodyPoseTask("hull")`` at level 0 (selected to depth, roll and pitch by
-    :func:`rov_inputs`), ``BodyVelocityTask`` in the hull frame at level 1, thrust limits;
+    ``VehiclePoseTask("hull")`` at level 0 (selected to depth, roll and pitch by
+    :func:`rov_inputs`), ``VehicleVelocityTask`` in the hull frame at level 1, thrust limits;
     ``backend`` the level solver (:class:`qpjax.SolverOptions`)."""
     model = models.load("rov8")
     ctrl = AUVController(model, vehicle="hull", dt=dt, options=SolverOptions(iterations=iterations, backend=backend))
-    ctrl.add_task("attitude", tasks.BodyPoseTask("hull"), priority=0)
-    ctrl.add_task("motion", tasks.BodyVelocityTask("hull", reference="hull"), priority=1)
+    ctrl.add_task("attitude", tasks.VehiclePoseTask("hull"), priority=0)
+    ctrl.add_task("motion", tasks.VehicleVelocityTask("hull", reference="hull"), priority=1)
     ctrl.add_constraint("limits", constraints.ThrustLimitConstraint())
     return model, ctrl.build()
 

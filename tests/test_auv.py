@@ -11,6 +11,7 @@ from mujoco import mjx
 import qpjax
 from qpjax import constraints as C
 from qpjax import tasks as T
+from qpjax.errors import ConfigurationError
 from qpjax.testing.textbook import level_optimum, textbook_hierarchy
 
 
@@ -52,7 +53,7 @@ def hand_actuation(m, d, sites, body):
 def rov():
     m = qpjax.models.load("rov8")
     ctrl = qpjax.AUVController(m, vehicle="hull", dt=0.02)
-    ctrl.add_task("wrench", T.BodyForceTask("hull", reference="hull"), priority=0)
+    ctrl.add_task("wrench", T.VehicleForceTask("hull", reference="hull"), priority=0)
     ctrl.add_task("least", T.LeastThrustTask(), priority=1)
     ctrl.add_constraint("limits", C.ThrustLimitConstraint())
     c = ctrl.build()
@@ -74,7 +75,7 @@ def test_actuation_matrix_rov(rov):
 def test_actuation_matrix_moving_thrusters():
     m = qpjax.models.load("azimuth_auv")
     ctrl = qpjax.AUVController(m, vehicle="hull")
-    ctrl.add_task("wrench", T.BodyForceTask("hull", reference="hull"))
+    ctrl.add_task("wrench", T.VehicleForceTask("hull", reference="hull"))
     c = ctrl.build()
     kin = jax.jit(c.kinematics)
     rng = np.random.default_rng(1)
@@ -107,7 +108,7 @@ def test_feasible_wrench_and_least_thrust(rov):
         p["wrench"] = p["wrench"]._replace(target=jnp.asarray(F))
         cmd = solve(p, c.make_data(qpos))
         assert int(cmd.status) == qpjax.Status.SOLUTION_FOUND
-        f = np.asarray(cmd.joint_force)
+        f = np.asarray(cmd.thrust)
         np.testing.assert_allclose(B @ f, F, atol=1e-6)
         # least thrust: min ||f||^2 s.t. B f = F, limits (float64 Clarabel, quadprog, DAQP)
         box = qpjax.Inequality(np.vstack([np.eye(8), -np.eye(8)]), np.concatenate([hi, -lo]))
@@ -122,8 +123,8 @@ def test_saturation_priorities_underwater(rov):
     saturate the thrusters: level 0 is kept exactly, level 1 gets what remains."""
     m = rov[0]
     ctrl = qpjax.AUVController(m, vehicle="hull", dt=0.02)
-    ctrl.add_task("attitude", T.BodyForceTask("hull", reference="hull"), priority=0)
-    ctrl.add_task("motion", T.BodyForceTask("hull", reference="hull"), priority=1)
+    ctrl.add_task("attitude", T.VehicleForceTask("hull", reference="hull"), priority=0)
+    ctrl.add_task("motion", T.VehicleForceTask("hull", reference="hull"), priority=1)
     ctrl.add_task("least", T.LeastThrustTask(), priority=2, weight=1e-3)
     ctrl.add_constraint("limits", C.ThrustLimitConstraint())
     c = ctrl.build()
@@ -135,7 +136,9 @@ def test_saturation_priorities_underwater(rov):
     qpos = np.array([0, 0, -2.0, 1, 0, 0, 0])
     cmd = jax.jit(c.solve)(p, c.make_data(qpos))
     assert int(cmd.status) == qpjax.Status.SOLUTION_FOUND
-    f = np.asarray(cmd.joint_force)
+    f = np.asarray(cmd.thrust)
+    with pytest.warns(DeprecationWarning, match="now AUVCommand.thrust"):
+        np.testing.assert_array_equal(np.asarray(cmd.joint_force), f)  # the old name, deprecated
     B = np.asarray(c.kinematics(c.make_data(qpos)).B, np.float64)
     lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
     assert np.all(f <= hi + 1e-6) and np.all(f >= lo - 1e-6)
@@ -157,7 +160,7 @@ def test_saturation_priorities_underwater(rov):
     # unreachable: a NaN wrench target gives the safe command, not NaN
     p["motion"] = p["motion"]._replace(target=jnp.full(6, jnp.nan))
     bad = jax.jit(c.solve)(p, c.make_data(qpos))
-    assert int(bad.status) == qpjax.Status.PARTIAL_SOLUTION_FOUND and np.all(np.isfinite(bad.joint_force))
+    assert int(bad.status) == qpjax.Status.PARTIAL_SOLUTION_FOUND and np.all(np.isfinite(bad.thrust))
 
 
 def _rollout(c, params, data, steps, substeps):
@@ -168,7 +171,7 @@ def _rollout(c, params, data, steps, substeps):
         d = c.apply(d, cmd)
         for _ in range(substeps):
             d = mjx.step(mm, d)
-        return d, (d.qpos, d.qvel, cmd.status, cmd.joint_force)
+        return d, (d.qpos, d.qvel, cmd.status, cmd.thrust)
 
     return jax.jit(lambda d: jax.lax.scan(control, d, None, length=steps)[1])(data)
 
@@ -178,7 +181,7 @@ def test_station_keeping_in_a_current():
     m = qpjax.models.load("rov8")
     m.opt.wind[:] = [0.3, -0.2, 0.0]  # 0.36 m/s current
     ctrl = qpjax.AUVController(m, vehicle="hull", dt=0.02)
-    ctrl.add_task("station", T.BodyPoseTask("hull"), priority=0)
+    ctrl.add_task("station", T.VehiclePoseTask("hull"), priority=0)
     ctrl.add_task("least", T.LeastThrustTask(), priority=1, weight=1e-3)
     ctrl.add_constraint("limits", C.ThrustLimitConstraint())
     ctrl.add_constraint("rate", C.ThrustRateConstraint(max_rate=400.0))
@@ -203,9 +206,9 @@ def test_moving_thrusters_reach_surge_and_yaw_rate():
     thrusters = ["pod_left", "pod_right", "tunnel", "vertical_bow", "vertical_stern"]
     ctrl = qpjax.AUVController(m, vehicle="hull", thrusters=thrusters, dt=0.02)
     ctrl.add_task(
-        "depth", T.BodyPoseTask("hull", reference="hull"), priority=0
+        "depth", T.VehiclePoseTask("hull", reference="hull"), priority=0
     )  # heave and pitch rows in the body frame
-    ctrl.add_task("motion", T.BodyVelocityTask("hull", reference="hull"), priority=1)
+    ctrl.add_task("motion", T.VehicleVelocityTask("hull", reference="hull"), priority=1)
     ctrl.add_task("least", T.LeastThrustTask(), priority=2, weight=1e-3)
     ctrl.add_constraint("limits", C.ThrustLimitConstraint())
     c = ctrl.build()
@@ -253,4 +256,9 @@ def test_bad_vehicle_input():
     with pytest.raises(ValueError, match="needs variable 'joint_velocity'"):
         ctrl.add_task("posture", T.JointPositionTask())
     with pytest.raises(ValueError, match="must target the vehicle body 'hull'"):
-        ctrl.add_task("w", T.BodyForceTask("buoyancy"))
+        ctrl.add_task("w", T.VehicleForceTask("buoyancy"))
+    # an arm's body task is not silently rewritten: refused, its vehicle counterpart named
+    with pytest.raises(ConfigurationError, match=r"BodyPoseTask is a kinematic-tree task.*VehiclePoseTask\('hull'"):
+        ctrl.add_task("pose", T.BodyPoseTask("hull", position_priority=0, orientation_priority=1))
+    with pytest.raises(ConfigurationError, match=r"VehicleVelocityTask\('hull', reference='hull'\)"):
+        ctrl.add_task("motion", T.BodyVelocityTask("hull", reference="hull"))

@@ -103,9 +103,9 @@ ARM = [
     ("BodyVelocityConstraint", lambda: C.BodyVelocityConstraint("tip"), "constraint", V, _two_sided(_twist)),
 ]
 AUV = [
-    ("VehicleForceTask", lambda: T.BodyForceTask("hull"), "task", F, lambda m, q: _thruster_wrenches(m, q)),
-    ("VehicleVelocityTask", lambda: T.BodyVelocityTask("hull"), "task", F, lambda m, q: _thruster_wrenches(m, q)),
-    ("VehiclePoseTask", lambda: T.BodyPoseTask("hull"), "task", F, lambda m, q: _thruster_wrenches(m, q)),
+    ("VehicleForceTask", lambda: T.VehicleForceTask("hull"), "task", F, lambda m, q: _thruster_wrenches(m, q)),
+    ("VehicleVelocityTask", lambda: T.VehicleVelocityTask("hull"), "task", F, lambda m, q: _thruster_wrenches(m, q)),
+    ("VehiclePoseTask", lambda: T.VehiclePoseTask("hull"), "task", F, lambda m, q: _thruster_wrenches(m, q)),
     ("LeastThrustTask", lambda: T.LeastThrustTask(), "task", F, _thrusters),
     ("ThrustLimitConstraint", lambda: C.ThrustLimitConstraint(), "constraint", F, _two_sided(_thrusters)),
     ("ThrustRateConstraint", lambda: C.ThrustRateConstraint(max_rate=100.0), "constraint", F, _two_sided(_thrusters)),
@@ -204,3 +204,21 @@ def test_task_and_constraint_contract(robot, name, make, kind, var, reference):
     changed["element"] = jax.tree.map(lambda a: a * 1.5 + 0.1, p)._replace(active=p.active)
     lowered(changed, data)
     assert len(traces) == 1, f"{name}: changing params recompiled"
+
+
+def test_every_exported_element_has_a_contract_case():
+    """The contract above covers every task and constraint class that
+    ``qpjax.tasks`` and ``qpjax.constraints`` export, found by walking them: a new
+    element fails here, by name, until it has a case."""
+    import inspect
+
+    from qpjax import constraints, tasks
+
+    found = {
+        name
+        for module, base in ((tasks, tasks.Task), (constraints, constraints.Constraint))
+        for name in module.__all__
+        if inspect.isclass(obj := getattr(module, name)) and issubclass(obj, base) and not inspect.isabstract(obj)
+    }
+    assert len(found) > 20
+    assert not found - {c[1] for c in CASES}, f"no contract case for {sorted(found - {c[1] for c in CASES})}"

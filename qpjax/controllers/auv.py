@@ -2,25 +2,27 @@
 or moving thrusters, as a strict hierarchy.
 
 Variable ``joint_force`` ``f``: one command per thruster (the actuator's
-``ctrl``; with a unit gear, the thrust in newtons). The actuation matrix is
+``ctrl``; with a unit gear, the thrust in newtons), sent as ``cmd.thrust``. The actuation matrix is
 recomputed from the current MJX kinematics at every solve, so thrusters on
 moving parts (azimuth pods on hinges) need nothing special. With
 :attr:`Status.NO_SOLUTION` the command is zero thrust.
 
     ctrl = qpjax.AUVController(model, vehicle="hull", thrusters=None, dt=0.02)   # None: every site actuator
-    ctrl.add_task("wrench", qpjax.tasks.BodyForceTask("hull"), priority=0)
+    ctrl.add_task("wrench", qpjax.tasks.VehicleForceTask("hull"), priority=0)
     ctrl.add_constraint("limits", qpjax.constraints.ThrustLimitConstraint())
     controller = ctrl.build()
-    cmd = controller.solve(controller.init_params(), data)   # cmd.joint_force (nt,)
+    cmd = controller.solve(controller.init_params(), data)   # cmd.thrust (nt,)
 
-Body tasks of the vehicle are lowered to vehicle tasks (``qpjax.tasks.vehicle``):
-``BodyForceTask`` → ``VehicleForceTask`` (``‖S (F* − B_ref f)‖²``),
-``BodyVelocityTask`` → ``VehicleVelocityTask`` (through a gain to a wrench),
-``BodyPoseTask`` → ``VehiclePoseTask`` (through a PD to a wrench).
+Its tasks are the vehicle tasks (``qpjax.tasks.vehicle``): ``VehicleForceTask``
+(``‖S (F* − B_ref f)‖²``), ``VehicleVelocityTask`` (through a gain to a wrench),
+``VehiclePoseTask`` (through a PD to a wrench), ``LeastThrustTask``. The arm's
+``Body*`` tasks are refused with their counterpart named: they are velocity or
+force tasks of a kinematic tree, with other params and other units.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -39,7 +41,6 @@ from qpjax.solver.linalg import full_precision
 from qpjax.solver.options import SolverOptions
 from qpjax.tasks.base import Task
 from qpjax.tasks.body import BodyForceTask, BodyPoseTask, BodyVelocityTask
-from qpjax.tasks.vehicle import VehicleForceTask, VehiclePoseTask, VehicleVelocityTask
 from qpjax.variables import JOINT_FORCE, Variables
 
 
@@ -50,12 +51,18 @@ class AUVCommand(NamedTuple):
     certified (``NO_SOLUTION``) and the thrusts are level 0's iterate, within
     every limit; False with zero thrust."""
 
-    joint_force: jax.Array  # (nt,) thruster commands
+    thrust: jax.Array  # (nt,) thruster commands (the actuators' ctrl)
     status: jax.Array
     num_levels_solved: jax.Array
     level_solved: jax.Array
     task_error: jax.Array  # (L,)
     uncertified: jax.Array  # bool
+
+    @property
+    def joint_force(self) -> jax.Array:
+        """Deprecated name of :attr:`thrust`."""
+        warnings.warn("AUVCommand.joint_force is now AUVCommand.thrust", DeprecationWarning, stacklevel=2)
+        return self.thrust
 
 
 class AUVController(ControllerBase):
@@ -91,17 +98,19 @@ class AUVController(ControllerBase):
         self.vehicle = vehicle
 
     def add_task(self, name: str, task: Task, priority: int = 0, weight: float = 1.0) -> AUVController:
-        """As :meth:`ControllerBase.add_task`; body tasks of the vehicle are lowered to
-        vehicle tasks (module docstring)."""
-        lowered = {
-            BodyForceTask: VehicleForceTask,
-            BodyVelocityTask: VehicleVelocityTask,
-            BodyPoseTask: VehiclePoseTask,
-        }
-        if type(task) in lowered:
-            if getattr(task, "root", "world") != "world":
-                raise ConfigurationError(f"task {name!r}: the AUV controller takes body tasks with root='world' only")
-            task = lowered[type(task)](task.frame, task.reference)
+        """As :meth:`ControllerBase.add_task`. The AUV's tasks are wrenches made by
+        thrusters (:mod:`qpjax.tasks.vehicle`); an arm's body task (a velocity or
+        force task of a kinematic tree) is refused with its vehicle counterpart named."""
+        counterpart = {
+            BodyForceTask: "VehicleForceTask",
+            BodyVelocityTask: "VehicleVelocityTask",
+            BodyPoseTask: "VehiclePoseTask",
+        }.get(type(task))
+        if counterpart is not None:
+            raise ConfigurationError(
+                f"task {name!r}: {type(task).__name__} is a kinematic-tree task; the AUV controller takes "
+                f"tasks.{counterpart}({task.frame!r}, reference={task.reference!r}) (a wrench from the thrusters)"
+            )
         return super().add_task(name, task, priority, weight)
 
     def build(self) -> BuiltAUVController:
@@ -155,4 +164,4 @@ class BuiltAUVController(BuiltController):
 
     def apply(self, data: mjx.Data, cmd: AUVCommand) -> mjx.Data:
         """``data`` with the thrusters' ``ctrl`` set to the command."""
-        return data.replace(ctrl=data.ctrl.at[np.asarray(self.ctx.actuators)].set(cmd.joint_force))
+        return data.replace(ctrl=data.ctrl.at[np.asarray(self.ctx.actuators)].set(cmd.thrust))

@@ -161,6 +161,7 @@ class ControllerBase:
         for var in task.variables:
             self._check_variable(f"task {name!r} ({type(task).__name__})", var)
         task.bind(self.ctx)
+        _check_params_protocol(f"task {name!r}", task, self.ctx, ("weight", "active"))
         self.spec.tasks[name] = TaskEntry(task, prio)
         self.spec.default_weights[name] = float(w) if w.ndim == 0 else w
         return self
@@ -176,6 +177,7 @@ class ControllerBase:
         for var in constraint.variables:
             self._check_variable(f"constraint {name!r} ({type(constraint).__name__})", var)
         constraint.bind(self.ctx)
+        _check_params_protocol(f"constraint {name!r}", constraint, self.ctx, ("active",))
         self.spec.constraints[name] = constraint
         return self
 
@@ -185,6 +187,23 @@ class ControllerBase:
         if not self.spec.tasks:
             raise ConfigurationError("add at least one task before build()")
         self._built = True
+
+
+def _check_params_protocol(who: str, element, ctx, fields: tuple[str, ...]) -> None:
+    """An element's default params: a ``NamedTuple`` with ``fields`` (the contract of
+    :class:`qpjax.tasks.Task` and :class:`qpjax.constraints.Constraint`)."""
+    params = element.default_params(ctx)
+    have = getattr(params, "_fields", None)
+    if have is None:
+        raise ConfigurationError(
+            f"{who} ({type(element).__name__}): default_params must return a NamedTuple, got {type(params).__name__}"
+        )
+    missing = [f for f in fields if f not in have]
+    if missing:
+        raise ConfigurationError(
+            f"{who} ({type(element).__name__}): its params {type(params).__name__} lack {', '.join(missing)} "
+            f"(every {'task' if 'weight' in fields else 'constraint'}'s params have {', '.join(fields)})"
+        )
 
 
 class BuiltController:

@@ -8,6 +8,7 @@ never rises above its parent). Targets, gains, weights and selections are
 traced params; which frame, root, reference and joints are static.
 """
 
+import abc
 from typing import Any, NamedTuple
 
 import jax
@@ -26,20 +27,41 @@ class TaskTerm(NamedTuple):
     weight: jax.Array
 
 
-class Task:
-    """Base class. Subclasses set :attr:`variables` and implement :meth:`bind`,
-    :meth:`default_params` and :meth:`terms`."""
+class Task(abc.ABC):
+    """The contract of a task (subclass it to add one).
+
+    * :attr:`variables`: the controller variables its rows act on (a controller
+      refuses a task whose variables it does not have).
+    * :meth:`bind` (at ``add_task``): resolve names (bodies, sites, joints)
+      against the model and raise a :class:`qpjax.errors.ModelError` or
+      :class:`~qpjax.errors.ConfigurationError` naming the valid choices.
+    * :meth:`default_params`: its traced params, a ``NamedTuple`` of arrays (use
+      :func:`qpjax.params.params_type`) with at least ``weight`` (scalar or per
+      row, ``≥ 0``) and ``active`` (``0 … 1``, default 1: ``0`` removes the
+      task's rows without a recompile); ``add_task`` checks both fields.
+    * :meth:`terms`: given params and state, the least-squares rows
+      (:class:`TaskTerm`), pure and traceable, shapes static.
+
+    ``tests/test_contract.py`` finds every subclass exported by
+    :mod:`qpjax.tasks` and checks it against finite differences and C MuJoCo;
+    a new task needs an entry there (it fails, naming the class, without one).
+    """
 
     variables: tuple[str, ...] = (JOINT_VELOCITY,)
 
-    def bind(self, ctx: BuildContext) -> None:
-        """Resolve names against the model; raise early on bad input."""
+    def bind(self, ctx: BuildContext) -> None:  # noqa: B027  (a hook: most tasks resolve names here)
+        """Resolve names against ``ctx.model``; raise early on bad input. Default: nothing to resolve."""
 
+    @abc.abstractmethod
     def default_params(self, ctx: BuildContext) -> NamedTuple:
-        raise NotImplementedError
+        """The params at build time: a ``NamedTuple`` with ``weight`` and ``active``
+        fields (targets at the model's ``qpos0``, gains in their documented units)."""
 
+    @abc.abstractmethod
     def terms(self, params: Any, state: State) -> list[TaskTerm]:
-        raise NotImplementedError
+        """The task's rows at ``state``: each :class:`TaskTerm` is
+        ``weight · ‖Σ_var A_var x_var − b‖²`` with ``A_var (m, n_var)``, ``b (m,)``,
+        ``m`` static; ``local_priority ≥ 0`` puts a subtask below the task's level."""
 
     def __repr__(self):
         fields = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.startswith("_"))
