@@ -90,6 +90,7 @@ def test_float64_matches_xla(n, p):
     assert finite.tolist() == [False, False, False, False, True, True, False]
 
 
+@pytest.mark.slow
 def test_float32_steps_match_xla():
     """Before the noise floor (3 steps), every iterate of the feasible and
     non-finite levels is the XLA path's to 1e-5."""
@@ -100,9 +101,8 @@ def test_float32_steps_match_xla():
     assert _relative_difference(_kernel(args, it), ref) < 1e-5
 
 
-@pytest.mark.parametrize(
-    "n,p", [(7, 20), pytest.param(14, 40, marks=pytest.mark.slow)], ids=["arm-7x20", "torque-14x40"]
-)
+@pytest.mark.slow
+@pytest.mark.parametrize("n,p", [(7, 20), (14, 40)], ids=["arm-7x20", "torque-14x40"])
 def test_float32_solve_is_as_good_as_xla(n, p):
     """All 20 steps: the same NaN pattern, an iterate within 1e-3 of the XLA path's
     and a residual at most twice its (plus float32 noise)."""
@@ -139,6 +139,7 @@ def _count_pallas_calls(fn, *args):
     return str(jax.make_jaxpr(fn)(*args)).count("pallas_call")
 
 
+@pytest.mark.slow
 def test_vmap_dispatches_one_call_over_the_batch():
     """``solve`` under nested vmaps with unbatched arguments: one pallas_call over the
     flattened batch, the XLA path's iterates; unbatched, ``ipm.solve``'s."""
@@ -163,6 +164,7 @@ def test_vmap_dispatches_one_call_over_the_batch():
     assert _relative_difference(single, ipm.solve(*one, ITERATIONS)) < 1e-10
 
 
+@pytest.mark.slow
 def test_gradient_with_the_kernel_selected_under_vmap():
     """``vmap(grad)`` through ``solve_qp(backend="pallas")`` (the kernel's forward pass
     inside qp.py's custom_vjp, the implicit active-set backward): one pallas_call,
@@ -185,7 +187,11 @@ def test_gradient_with_the_kernel_selected_under_vmap():
         np.testing.assert_allclose(g, g_ref, rtol=1e-8, atol=1e-8)
 
 
-@pytest.mark.parametrize("n,p", [(7, 20), (14, 40), (8, 16)], ids=["arm-7x20", "torque-14x40", "auv-8x16"])
+@pytest.mark.parametrize(
+    "n,p",
+    [(7, 20), pytest.param(14, 40, marks=pytest.mark.slow), pytest.param(8, 16, marks=pytest.mark.slow)],
+    ids=["arm-7x20", "torque-14x40", "auv-8x16"],
+)
 def test_cuda_lowering_is_one_triton_kernel(n, p):
     """Exported for CUDA from the CPU (interpret=False): one Triton custom call whose
     Triton IR passes Triton's verifier (its ops' power-of-two tile sizes included)."""
