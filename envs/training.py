@@ -15,6 +15,7 @@ import time
 
 import jax
 import numpy as np
+from jax.experimental import multihost_utils
 
 from qpjax import envs
 from qpjax.envs.brax_training import wrap_for_brax_training
@@ -79,7 +80,8 @@ def initialize_distributed(coordinator_address: str, num_processes: int, process
     """Join a multi-process run (``jax.distributed.initialize``) in which :func:`train`
     trains one policy over every process's devices.
 
-    Call it in every process before anything else uses jax. On CPUs the
+    Call it in every process before anything else uses jax; it returns when every
+    process has joined. On CPUs the
     processes exchange gradients through gloo (``jax_cpu_collectives_implementation``).
     brax 0.14's PPO averages its pmapped metrics eagerly, which jax ≥ 0.9's
     shard_map-based pmap cannot do for arrays spanning processes, so this also
@@ -89,6 +91,10 @@ def initialize_distributed(coordinator_address: str, num_processes: int, process
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     jax.config.update("jax_pmap_shmap_merge", False)
     jax.distributed.initialize(coordinator_address, num_processes=num_processes, process_id=process_id)
+    # a first collective now, while the processes are in step: gloo sets up its
+    # context there and waits only 30 s for the others, which compiling the
+    # training step on a busy machine can exceed
+    multihost_utils.sync_global_devices("qpjax.envs.initialize_distributed")
 
 
 def held_from(curve: list[dict], level: float = 0.9) -> dict | None:
