@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from benchmarks.common import add_out_argument, environment
+from benchmarks.learning_curves import read_off, summarize
 from benchmarks.train_ppo import EPISODE_SECONDS, VARIANTS, plot, print_summary
 from qpjax.envs import apg, training
 
@@ -45,24 +46,23 @@ def main(argv=None) -> int:
     def write(partial=None):
         runs = records + ([partial] if partial is not None else [])
         (out / f"{stem}.json").write_text(
-            json.dumps({"environment": env_info, "summary": training.summarize(runs), "runs": runs}, indent=1)
+            json.dumps({"environment": env_info, "summary": summarize(runs), "runs": runs}, indent=1)
         )
         plot(runs, out / f"{stem}.png", f"APG through the QP layer, {env_info['device']}")
 
     for seed in args.seeds:
-        records.append(
-            apg.train(
-                env_name,
-                seed,
-                env_kwargs=kwargs,
-                num_envs=args.num_envs,
-                horizon=args.horizon,
-                iterations=args.iterations,
-                learning_rate=args.learning_rate,
-                label=f"apg-{args.variant}",
-                on_eval=write,
-            )
+        record = apg.train(
+            env_name,
+            seed,
+            env_kwargs=kwargs,
+            num_envs=args.num_envs,
+            horizon=args.horizon,
+            iterations=args.iterations,
+            learning_rate=args.learning_rate,
+            label=f"apg-{args.variant}",
+            on_eval=lambda partial: write(read_off(partial)),
         )
+        records.append(read_off(record))
         write()
     print_summary(records)
     return 0

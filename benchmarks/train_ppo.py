@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.common import add_out_argument, environment
+from benchmarks.learning_curves import read_off, summarize
 from qpjax.envs import training
 
 # name -> (registered core, keyword arguments of envs.make_core[, PPO overrides])
@@ -74,7 +75,7 @@ def _count(v) -> str:
 
 def print_summary(runs: list[dict]) -> None:
     """One line per variant: final success (mean [min, max]) and env steps to 90 %."""
-    for label, s in training.summarize(runs).items():
+    for label, s in summarize(runs).items():
         print(
             f"{label:>16}: final success {s['final_success_mean']:.2f} [{s['final_success_min']:.2f}, "
             f"{s['final_success_max']:.2f}], steps to 90 % {_count(s['steps_to_90_mean'])} "
@@ -141,7 +142,7 @@ def main(argv=None) -> int:
     def write(partial=None):
         runs = [r for r in keep if (r["label"], r["seed"]) not in {(q["label"], q["seed"]) for q in records}]
         runs = runs + records + ([partial] if partial is not None else [])
-        summary = training.summarize(runs)
+        summary = summarize(runs)
         path.write_text(json.dumps({"environment": env_info, "summary": summary, "runs": runs}, indent=1))
         plot(runs, out / f"{stem}.png", f"PPO (brax), {args.config} config, {env_info['device']}")
 
@@ -151,18 +152,17 @@ def main(argv=None) -> int:
                 print(f"{v} seed {seed}: already recorded in {path}, skipped", flush=True)
                 continue
             env_name, kwargs, ppo_kwargs = variant_kwargs(v, args.config)
-            records.append(
-                training.train(
-                    env_name,
-                    args.config,
-                    seed,
-                    env_kwargs=kwargs,
-                    timesteps=args.timesteps,
-                    ppo_kwargs=ppo_kwargs,
-                    label=v,
-                    on_eval=write,
-                )
+            record = training.train(
+                env_name,
+                args.config,
+                seed,
+                env_kwargs=kwargs,
+                timesteps=args.timesteps,
+                ppo_kwargs=ppo_kwargs,
+                label=v,
+                on_eval=lambda partial: write(read_off(partial)),
             )
+            records.append(read_off(record))
             write()
     write()  # the summary and the plot also of runs done in earlier calls
     print_summary(records)

@@ -4,6 +4,8 @@ form), the QP action layer, and their Gymnasium faces.
 ==================================  ==========================================
 ``ArmReach``                        Panda (or ``robot="arm3"``), joint-torque actions (``arm_reach.py``)
 ``AUVStationKeeping``               8-thruster ROV, thrust actions (``auv_station_keeping.py``)
+``EnvState``                        the cores' state, brax's field names (``state.py``;
+                                    ``State`` is its deprecated former name)
 ``TaskSpaceEnv`` + ``ArmTwistLayer`` / ``AUVVelocityLayer``
                                     task-space actions through a qpjax
                                     controller (``action_layer.py``)
@@ -32,7 +34,7 @@ from qpjax.envs.action_layer import ArmTwistLayer, AUVVelocityLayer, TaskSpaceEn
 from qpjax.envs.arm_reach import ArmReach  # noqa: E402
 from qpjax.envs.auv_station_keeping import AUVStationKeeping  # noqa: E402
 from qpjax.envs.gym import GymEnv, GymVectorEnv, TaskSpaceAction, TaskSpaceVectorAction  # noqa: E402
-from qpjax.envs.state import State  # noqa: E402
+from qpjax.envs.state import EnvState, __getattr__  # noqa: E402, F401  (__getattr__: the deprecated State)
 from qpjax.errors import ConfigurationError
 
 __all__ = [
@@ -45,7 +47,7 @@ __all__ = [
     "GymVectorEnv",
     "TaskSpaceAction",
     "TaskSpaceVectorAction",
-    "State",
+    "EnvState",
     "make_core",
     "IDS",
 ]

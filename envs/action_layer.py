@@ -36,7 +36,7 @@ from qpjax import constraints, tasks
 from qpjax.envs.arm_reach import ArmReach
 from qpjax.envs.auv_station_keeping import AUVStationKeeping
 from qpjax.envs.common import TaskEnv
-from qpjax.envs.state import State
+from qpjax.envs.state import EnvState
 from qpjax.errors import ArgumentTypeError, ConfigurationError
 
 
@@ -90,7 +90,7 @@ class ArmTwistLayer:
     def action_size(self) -> int:
         return self.n_twist + len(self.log_weights)
 
-    def command(self, state: State, action: jax.Array):
+    def command(self, state: EnvState, action: jax.Array):
         """``(τ, cmd)``: the joint torques (bias included) and the controller's command."""
         a = jnp.clip(action, -1.0, 1.0)
         n = self.n_twist
@@ -152,10 +152,10 @@ class AUVVelocityLayer:
         p = self.controller.init_params()
         p["level"] = p["level"]._replace(selection=np.array([0, 0, 0, 1, 1, 0.0]))
         p["motion"] = p["motion"]._replace(selection=np.array([1, 1, 1, 0, 0, 1.0]))
-        if mode == "velocity":  # the task's default gain 2 M tracks a twist with a 0.5 s time constant
+        if mode == "velocity":  # the task's default damping 2 M tracks a twist with a 0.5 s time constant
             if not time_constant > 0:
                 raise ConfigurationError(f"time_constant must be > 0 s, got {time_constant}")
-            p["motion"] = p["motion"]._replace(gain=p["motion"].gain * (0.5 / time_constant))
+            p["motion"] = p["motion"]._replace(damping=p["motion"].damping * (0.5 / time_constant))
         self.params = p
         self.body = env.body
 
@@ -163,7 +163,7 @@ class AUVVelocityLayer:
     def action_size(self) -> int:
         return 4
 
-    def command(self, state: State, action: jax.Array):
+    def command(self, state: EnvState, action: jax.Array):
         """``(f, cmd)``: the thrusts in newtons and the controller's command."""
         data = state.pipeline_state
         R = data.xmat[self.body].reshape(3, 3)
@@ -216,14 +216,14 @@ class TaskSpaceEnv:
     def model(self):
         return self.env.model
 
-    def reset(self, rng: jax.Array) -> State:
+    def reset(self, rng: jax.Array) -> EnvState:
         s = self.env.reset(rng)
         dtype = s.reward.dtype
         metrics = dict(s.metrics, qp_solved=jnp.ones((), dtype))
         info = dict(s.info, qp_status=jnp.asarray(qpjax.Status.SOLUTION_FOUND, jnp.int32))
         return s.replace(metrics=metrics, info=info)
 
-    def step(self, state: State, action: jax.Array) -> State:
+    def step(self, state: EnvState, action: jax.Array) -> EnvState:
         command, cmd = self.layer.command(state, action)
         s = self.env.step_command(state, command)
         solved = (cmd.status == qpjax.Status.SOLUTION_FOUND).astype(s.reward.dtype)

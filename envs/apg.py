@@ -26,7 +26,6 @@ import numpy as np
 import optax
 
 from qpjax import envs
-from qpjax.envs import training
 
 
 def init_policy(key, sizes: tuple[int, ...], dtype=jnp.float32) -> list:
@@ -109,9 +108,21 @@ def train(
     on_eval=None,
     label: str | None = None,
 ) -> dict:
-    """Train one policy by analytic policy gradient; returns a record like
-    :func:`qpjax.envs.training.train`'s (curve of env steps, wall time, success,
-    mean position error; env steps and wall time to 90 % success)."""
+    """Train one policy by analytic policy gradient.
+
+    ``num_evals`` evaluations, evenly spaced over the ``iterations`` (the first
+    before any update, the last after the last); ``on_eval`` is called after every
+    one with the record so far.
+
+    Returns:
+        A record like :func:`qpjax.envs.training.train`'s: ``label``, ``env``,
+        ``env_kwargs``, ``trainer`` (``"apg"``), ``seed``, ``apg`` (the settings
+        above); ``curve``, one entry per evaluation ``{"step", "wall_s",
+        "success", "position_error"}`` (env steps, seconds since the start, eval
+        success rate, mean position error per step); ``wall_s``, seconds from the
+        start to the return (or to the evaluation, for ``on_eval``'s records);
+        ``finished`` (``False`` in ``on_eval``'s records). Nothing is read off the
+        curve here (``benchmarks.learning_curves.read_off``)."""
     env = envs.make_core(env_name, **(env_kwargs or {}))
     key = jax.random.PRNGKey(seed)
     key, k_init, k_reset = jax.random.split(key, 3)
@@ -143,7 +154,9 @@ def train(
                 "hidden": list(hidden),
                 "max_grad_norm": max_grad_norm,
             },
-            **training.curve_record(curve, t0, finished),
+            "curve": list(curve),
+            "wall_s": time.perf_counter() - t0,
+            "finished": finished,
         }
 
     for it in range(iterations + 1):

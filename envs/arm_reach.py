@@ -5,8 +5,8 @@ Two robots (``robot=``): ``"panda"`` (default), the 7-DoF Panda reaching TCP
 its site ``tip`` (3 joints cannot also set an orientation) — the CPU-sized
 version of the task.
 
-Pure JAX core in brax / MuJoCo Playground form: ``reset(rng) -> State``,
-``step(state, action) -> State``; jit and vmap it.
+Pure JAX core in brax / MuJoCo Playground form: ``reset(rng) -> EnvState``,
+``step(state, action) -> EnvState``; jit and vmap it.
 
 * **Action** ``a ∈ [-1, 1]ⁿ``: joint torques ``τ = a ⊙ τ_max`` (the motors'
   ``ctrlrange``; Panda: 87 N·m on joints 1–4, 12 N·m on 5–7), held for one control
@@ -40,7 +40,7 @@ from mujoco import mjx
 
 from qpjax import kinematics, models, rotation
 from qpjax.envs.common import TaskEnv, control_steps, finish_step
-from qpjax.envs.state import State
+from qpjax.envs.state import EnvState
 from qpjax.errors import ConfigurationError
 
 SUCCESS_POSITION = 0.01  # m
@@ -103,12 +103,12 @@ class ArmReach(TaskEnv):
     def tcp_pose(self, data: mjx.Data):
         return data.site_xpos[self.site], data.site_xmat[self.site].reshape(3, 3)
 
-    def reset(self, rng: jax.Array) -> State:
+    def reset(self, rng: jax.Array) -> EnvState:
         k_target, k_start = jax.random.split(rng)
         dtype = self.q_home.dtype
         n = self.model.nq
         q_target = self._clip_q(self.q_home + jax.random.uniform(k_target, (n,), dtype, -1, 1) * self.target_range)
-        blank = kinematics.make_data(self.mjx_model)
+        blank = kinematics.blank_data(self.mjx_model)
         p_target, R_target = self.tcp_pose(mjx.kinematics(self.mjx_model, blank.replace(qpos=q_target)))
         q0 = self._clip_q(self.q_home + jax.random.uniform(k_start, (n,), dtype, -0.1, 0.1))
         # kinematics only: the observation needs the TCP pose, and mjx.step recomputes the rest
@@ -126,9 +126,9 @@ class ArmReach(TaskEnv):
             "success": zero,
             "success_now": zero,
         }
-        return State(data, obs, zero, zero, metrics, info)
+        return EnvState(data, obs, zero, zero, metrics, info)
 
-    def step_command(self, state: State, torque: jax.Array) -> State:
+    def step_command(self, state: EnvState, torque: jax.Array) -> EnvState:
         """Step with joint torques in N·m (clamped to the motors' range by MuJoCo)."""
         data = state.pipeline_state.replace(ctrl=torque)
         data = jax.lax.fori_loop(0, self.n_substeps, lambda _, d: mjx.step(self.mjx_model, d), data)

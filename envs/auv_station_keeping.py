@@ -29,7 +29,7 @@ from mujoco import mjx
 
 from qpjax import kinematics, models, rotation
 from qpjax.envs.common import TaskEnv, control_steps, finish_step
-from qpjax.envs.state import State
+from qpjax.envs.state import EnvState
 
 SUCCESS_POSITION = 0.1  # m
 SUCCESS_ORIENTATION = 0.1  # rad
@@ -73,7 +73,7 @@ class AUVStationKeeping(TaskEnv):
         """The MJX model with this episode's current as the medium velocity."""
         return self.mjx_model.replace(opt=self.mjx_model.opt.replace(wind=current))
 
-    def reset(self, rng: jax.Array) -> State:
+    def reset(self, rng: jax.Array) -> EnvState:
         k_pos, k_yaw, k_speed, k_dir = jax.random.split(rng, 4)
         dtype = jnp.zeros(()).dtype
         position = jax.random.uniform(k_pos, (3,), dtype, -1.0, 1.0) * self.target_range
@@ -83,7 +83,7 @@ class AUVStationKeeping(TaskEnv):
         heading = jax.random.uniform(k_dir, (), dtype, -jnp.pi, jnp.pi)
         current = speed * jnp.stack([jnp.cos(heading), jnp.sin(heading), 0.0 * heading])
         # kinematics only: the observation needs the pose, and mjx.step recomputes the rest
-        data = mjx.kinematics(self.mjx_model, kinematics.make_data(self.mjx_model))
+        data = mjx.kinematics(self.mjx_model, kinematics.blank_data(self.mjx_model))
         info = {
             "target_position": position,
             "target_orientation": quat,
@@ -98,9 +98,9 @@ class AUVStationKeeping(TaskEnv):
             "success": zero,
             "success_now": zero,
         }
-        return State(data, obs, zero, zero, metrics, info)
+        return EnvState(data, obs, zero, zero, metrics, info)
 
-    def step_command(self, state: State, thrust: jax.Array) -> State:
+    def step_command(self, state: EnvState, thrust: jax.Array) -> EnvState:
         """Step with thrusts in newtons (clamped to each thruster's range by MuJoCo)."""
         model = self.physics_model(state.info["current"])
         data = state.pipeline_state.replace(ctrl=thrust)

@@ -11,15 +11,22 @@ where some episode ended), and keeps brax's episode bookkeeping
 episode wrappers are brax's.
 
 jax ≥ 0.11 removed ``jax.device_put_replicated``, which brax 0.14.2's PPO calls
-(seen on the GPU machine's jax 0.11.2); importing this module puts back the
+(seen on the GPU machine's jax 0.11.2). :func:`ensure_brax_compat` puts back the
 drop-in replacement from jax's pmap migration guide (a stacked copy per device,
-sharded over them) where it is missing.
+sharded over them) where it is missing. It is an explicit call, never made at
+import (importing this module changes nothing in jax):
+:func:`qpjax.envs.training.train` makes it right before it runs brax's PPO, and
+code that calls ``brax.training.agents.ppo.train`` itself on jax ≥ 0.11 makes it
+before that call.
 """
 
 from __future__ import annotations
 
+import warnings
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 
 from qpjax.errors import ConfigurationError
@@ -29,24 +36,22 @@ BRAX_KEYS = ("steps", "truncation", "episode_done", "episode_metrics")
 
 def _device_put_replicated(x, devices):
     """``x`` stacked once per device along a new leading axis, sharded over ``devices``."""
-    import numpy as np
-
     mesh = jax.sharding.Mesh(np.array(devices), ("devices",))
     sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("devices"))
     return jax.tree.map(lambda a: jax.device_put(jnp.stack([jnp.asarray(a)] * len(devices)), sharding), x)
 
 
 def ensure_brax_compat() -> None:
-    """Give jax back ``device_put_replicated`` where it was removed (jax ≥ 0.11)."""
+    """Give jax back ``device_put_replicated`` where it was removed (jax ≥ 0.11), for
+    brax 0.14.2's PPO; a no-op where jax has it. Call it before brax's PPO."""
     try:
-        present = callable(getattr(jax, "device_put_replicated", None))
+        with warnings.catch_warnings():  # jax < 0.11 warns that the name is deprecated
+            warnings.simplefilter("ignore", DeprecationWarning)
+            present = callable(getattr(jax, "device_put_replicated", None))
     except AttributeError:
         present = False
     if not present:
         jax.device_put_replicated = _device_put_replicated
-
-
-ensure_brax_compat()
 
 
 class AutoReset:

@@ -11,8 +11,8 @@ from qpjax.errors import ConfigurationError
 
 
 class TaskEnv:
-    """Base of the env cores (brax / MuJoCo Playground form: ``reset(rng) -> State``,
-    ``step(state, action) -> State``; jit and vmap them).
+    """Base of the env cores (brax / MuJoCo Playground form: ``reset(rng) -> EnvState``,
+    ``step(state, action) -> EnvState``; jit and vmap them).
 
     A raw action ``a ∈ [-1, 1]^nu`` is the command ``clip(a) ⊙ action_scale`` in
     physical units (N·m, N), applied by :meth:`step_command`, which is also the

@@ -1,12 +1,14 @@
 """PPO (brax's trainer) on the qpjax envs: one run is an env (by registered name,
 with its own and its action layer's keyword arguments), a PPO budget and a seed.
 
-:func:`train` returns a record: the evaluation curve (env steps, wall time,
-success rate, return, mean position error), env steps and wall time to 90 %
-success, the final success. Success is measured by brax's evaluator with the
-policy's mean action (``deterministic_eval``): ``eval/episode_success`` is the
-fraction of eval episodes that end within tolerance (an env's
-``metrics["success"]`` is 1 only at a successful last step).
+:func:`train` returns a record: the run's configuration, the raw evaluation
+curve (env steps, wall time, success rate, return, mean position error), the
+total wall time and whether training finished; what is read off the curve (env
+steps and wall time to 90 % success, …) is ``benchmarks.learning_curves``'s.
+Success is measured by brax's evaluator with the policy's mean action
+(``deterministic_eval``): ``eval/episode_success`` is the fraction of eval
+episodes that end within tolerance (an env's ``metrics["success"]`` is 1 only at
+a successful last step).
 """
 
 from __future__ import annotations
@@ -14,11 +16,10 @@ from __future__ import annotations
 import time
 
 import jax
-import numpy as np
 from jax.experimental import multihost_utils
 
 from qpjax import envs
-from qpjax.envs.brax_training import wrap_for_brax_training
+from qpjax.envs.brax_training import ensure_brax_compat, wrap_for_brax_training
 
 # PPO budgets: "tiny" for the test, "small" for a CPU (minutes), "full" for one GPU
 CONFIGS = {
@@ -97,81 +98,6 @@ def initialize_distributed(coordinator_address: str, num_processes: int, process
     multihost_utils.sync_global_devices("qpjax.envs.initialize_distributed")
 
 
-def held_from(curve: list[dict], level: float = 0.9) -> dict | None:
-    """The first evaluation from which every later one has success ≥ ``level``
-    (``None`` when the last is below): where a policy *keeps* the success rate,
-    not where it first touches it."""
-    held = None
-    for c in curve:
-        held = (held or c) if c["success"] >= level else None
-    return held
-
-
-def curve_record(curve: list[dict], t0: float, finished: bool) -> dict:
-    """A learning curve and what is read off it: env steps and wall time (since
-    ``t0``, ``time.perf_counter``) to the first evaluation at ≥ 90 % success,
-    env steps from which success stays ≥ 90 % (:func:`held_from`), the final success."""
-    reached = [c for c in curve if c["success"] >= 0.9]
-    held = held_from(curve)
-    return {
-        "curve": list(curve),
-        "steps_to_90": reached[0]["step"] if reached else None,
-        "wall_s_to_90": reached[0]["wall_s"] if reached else None,
-        "steps_to_90_held": held["step"] if held else None,
-        "final_success": curve[-1]["success"] if curve else None,
-        "wall_s": time.perf_counter() - t0,
-        "finished": finished,
-    }
-
-
-def summarize(runs: list[dict]) -> dict:
-    """Per variant: seeds, final success and env steps / wall time to 90 % success,
-    first reached and held from then on (mean, min, max over seeds). A goal that
-    some seed did not reach has ``None`` (JSON ``null``) as its mean and max, the
-    min over the seeds that reached it (``None`` if none did), and the count of
-    the others in ``not_reached`` / ``not_held``: a budget is no time to 90 %."""
-
-    def stats(values):
-        reached = [v for v in values if v is not None]
-        every = len(reached) == len(values)
-        return (
-            float(np.mean(reached)) if every and reached else None,
-            (min(reached) if reached else None),
-            (max(reached) if every and reached else None),
-        )
-
-    out = {}
-    for label in dict.fromkeys(r["label"] for r in runs):
-        rs = [r for r in runs if r["label"] == label and r["curve"]]
-        if not rs:
-            continue
-        steps = [r["steps_to_90"] for r in rs]
-        held = [held_from(r["curve"]) for r in rs]
-        held_steps = [h["step"] if h is not None else None for h in held]
-        wall = [r["wall_s_to_90"] if r["steps_to_90"] is not None else None for r in rs]
-        final = [r["final_success"] for r in rs]
-        s_mean, s_min, s_max = stats(steps)
-        h_mean, h_min, h_max = stats(held_steps)
-        out[label] = {
-            "seeds": [r["seed"] for r in rs],
-            "finished": all(r["finished"] for r in rs),
-            "final_success_mean": float(np.mean(final)),
-            "final_success_min": float(np.min(final)),
-            "final_success_max": float(np.max(final)),
-            "steps_to_90_mean": s_mean,
-            "steps_to_90_min": None if s_min is None else int(s_min),
-            "steps_to_90_max": None if s_max is None else int(s_max),
-            "wall_s_to_90_mean": stats(wall)[0],
-            "not_reached": sum(v is None for v in steps),
-            # from which evaluation on success stayed >= 90 %
-            "steps_to_90_held_mean": h_mean,
-            "steps_to_90_held_min": None if h_min is None else int(h_min),
-            "steps_to_90_held_max": None if h_max is None else int(h_max),
-            "not_held": sum(h is None for h in held),
-        }
-    return out
-
-
 def train(
     env_name: str,
     config: str = "small",
@@ -196,6 +122,18 @@ def train(
         label: the run's name in the record (default: ``env_name``).
         with_params: return ``(record, params)``, ``params`` brax's
             ``(normalizer, policy, value)`` parameters.
+
+    Returns:
+        A record (a dict, JSON-ready; ``(record, params)`` with ``with_params``):
+        ``label``, ``env``, ``env_kwargs``, ``config``, ``seed``, ``ppo`` (the
+        budget and hyperparameters used), ``episode_steps``, ``control_dt``; ``curve``, one entry per evaluation
+        ``{"step", "wall_s", "success", "reward", "position_error"}`` (env steps,
+        seconds since the start, eval success rate, mean return, mean position
+        error per step); ``wall_s``, seconds from the start to the return (or to
+        the evaluation, for ``on_eval``'s records); ``finished`` (``False`` in
+        ``on_eval``'s records). Nothing is read off the curve here:
+        ``benchmarks.learning_curves.read_off`` adds env steps and wall time to
+        90 % success.
 
     Several processes (:func:`initialize_distributed` before the call) train one
     policy together: brax's PPO splits the envs over every process's devices and
@@ -227,7 +165,9 @@ def train(
             "ppo": dict(cfg, **hyper),
             "episode_steps": base.episode_steps,
             "control_dt": base.control_dt,
-            **curve_record(curve, t0, finished),
+            "curve": list(curve),
+            "wall_s": time.perf_counter() - t0,
+            "finished": finished,
         }
 
     def progress_fn(step, metrics):
@@ -246,6 +186,7 @@ def train(
         if on_eval is not None:
             on_eval(record(finished=False))
 
+    ensure_brax_compat()  # brax 0.14.2's PPO calls jax.device_put_replicated (gone in jax >= 0.11)
     _, params, _ = ppo_train(
         environment=env,
         episode_length=base.episode_steps,

@@ -50,7 +50,7 @@ class Setup:
         mujoco.mj_kinematics(self.model, d)
         sid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, site)
         self.centre = d.site_xpos[sid].copy()
-        self.site = self.controller.frames.index(self.controller.ctx.frames[site])
+        self.site = self.controller.frame_index(site)
         self.steps = int(round(seconds / control_dt))
         self.control_dt, self.radius = control_dt, radius
         self.omega = 2 * np.pi / seconds

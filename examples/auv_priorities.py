@@ -39,7 +39,9 @@ def main():
     )
     # far more than the thrusters can give: 3 m/s of surge and 2 rad/s of yaw, with a stiff gain
     p["motion"] = p["motion"]._replace(
-        target=jnp.array([3.0, 0, 0, 0, 0, 2.0]), gain=p["motion"].gain * 10, selection=jnp.array([1, 0, 0, 0, 0, 1.0])
+        target=jnp.array([3.0, 0, 0, 0, 0, 2.0]),
+        damping=p["motion"].damping * 10,
+        selection=jnp.array([1, 0, 0, 0, 0, 1.0]),
     )
     mm = controller.mjx_model
     steps = int(args.seconds / 0.02)

@@ -1,5 +1,6 @@
 """What tasks and constraints see: the static build context and the traced state."""
 
+import warnings
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -21,11 +22,17 @@ class FrameRegistry:
     model: mujoco.MjModel
     frames: dict
 
-    def frame(self, name: str) -> int:
-        """Index of a frame; registers it on first use."""
+    def frame_index(self, name: str) -> int:
+        """Index of a frame into the kinematics' ``pos``/``rot``; registers it on
+        first use (:func:`qpjax.kinematics.frame` resolves the name)."""
         if name not in self.frames:
             self.frames[name] = kinematics.frame(self.model, name)
         return list(self.frames).index(name)
+
+    def frame(self, name: str) -> int:
+        """Deprecated name of :meth:`frame_index` (``kinematics.frame`` returns a ``Frame``)."""
+        warnings.warn("ctx.frame(name) is now ctx.frame_index(name)", DeprecationWarning, stacklevel=2)
+        return self.frame_index(name)
 
 
 @dataclass

@@ -31,7 +31,7 @@ def main(argv=None):
         "2L-torque", dt=float(model.opt.timestep), iterations=args.iterations, model=model
     )
     mm = controller.mjx_model
-    tcp = controller.frames.index(controller.ctx.frames["tcp"])
+    tcp = controller.frame_index("tcp")
     steps = int(round(args.seconds / model.opt.timestep))
 
     # reachable targets: the TCP pose at random configurations near home; every arm starts at home

@@ -18,6 +18,7 @@ controlled joints, everything the tasks and constraints need:
 """
 
 import copy
+import warnings
 from typing import NamedTuple
 
 import jax
@@ -179,8 +180,10 @@ def put_model(model: mujoco.MjModel) -> mjx.Model:
     return mjx.put_model(model, device=device())
 
 
-def make_data(m: mjx.Model) -> mjx.Data:
-    """``mjx.make_data`` on this process's device (:func:`device`)."""
+def blank_data(m: mjx.Model) -> mjx.Data:
+    """``mjx.make_data`` on this process's device (:func:`device`): ``qpos0``, zero
+    velocity, nothing computed. A controller's state comes from its
+    ``make_data(qpos, qvel)``."""
     return mjx.make_data(m, device=device())
 
 
@@ -319,3 +322,15 @@ def compute_vehicle(
     twist = jnp.concatenate([qv[:3], R_b @ qv[3:]])  # free joint: linear in world, angular in body
     kin = VehicleKinematics(jnp.stack(pos), jnp.stack(rot), twist, B, d.ctrl[np.asarray(actuators)])
     return jax.tree.map(lambda a: a.astype(dtype), kin)
+
+
+def __getattr__(name):
+    if name == "make_data":  # the one make_data is a built controller's method
+        warnings.warn(
+            "qpjax.kinematics.make_data is now qpjax.kinematics.blank_data "
+            "(a controller's state: controller.make_data(qpos, qvel))",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return blank_data
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

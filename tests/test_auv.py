@@ -219,8 +219,8 @@ def test_moving_thrusters_reach_surge_and_yaw_rate():
     # a P velocity loop: a stiff gain keeps the steady error of the unmodelled drag small
     p["motion"] = p["motion"]._replace(
         target=jnp.array([0.5, 0, 0, 0, 0, 0.2]),
-        gain=jnp.full(6, 60.0),
-        quadratic_damping=jnp.array([36.0, 0, 0, 0, 0, 0]),
+        damping=jnp.full(6, 60.0),
+        quadratic_drag=jnp.array([36.0, 0, 0, 0, 0, 0]),
         selection=jnp.array([1, 0, 0, 0, 0, 1.0]),
     )
     d = c.make_data()

@@ -338,7 +338,9 @@ def test_tolerance_mode_reports_convergence():
     # 1e-8: a lower level's cost amplifies the residual error left in a higher level
     # through the active bounds (here, at 1e-6, a 2e-6 excess at level 0 moved level 1's cost by 4e-4)
     tol = jax.jit(
-        lambda lv, iq, e: qpjax.solve_hierarchy(lv, iq, e, options=qpjax.SolverOptions(tolerance=1e-8, iterations=80))
+        lambda lv, iq, e: qpjax.solve_hierarchy(
+            lv, iq, e, options=qpjax.SolverOptions(stop_tolerance=1e-8, iterations=80)
+        )
     )(levels, ineq, eq)
     assert bool(np.all(tol.converged)) and int(tol.status) == qpjax.Status.SOLUTION_FOUND
     c_ref = qpjax.level_costs(levels, ref[-1])

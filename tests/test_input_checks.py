@@ -33,7 +33,7 @@ def test_solve_takes_an_mjx_data_of_the_model(arm):
     with pytest.raises(qpjax.QpjaxError, match=r"mjx.Data"):
         c.solve(p, {"qpos": np.zeros(model.nq)})
     other = qpjax.models.panda()
-    d_other = qpjax.kinematics.make_data(qpjax.kinematics.put_model(other))
+    d_other = qpjax.kinematics.blank_data(qpjax.kinematics.put_model(other))
     message = r"data.qpos has shape \(7,\); this model has qpos of shape \(3,\)"
     with pytest.raises(qpjax.errors.ShapeError, match=message):
         c.solve(p, d_other)

@@ -158,7 +158,7 @@ def closed_loop(panda):
         options=qpjax.SolverOptions(),
     )
     mm = c.mjx_model
-    tcp = c.frames.index(c.ctx.frames["tcp"])
+    tcp = c.frame_index("tcp")
 
     def step(carry, _):
         d, p = carry
@@ -294,7 +294,7 @@ def test_batched_equals_loop_and_gradient_matches_fd(arm3):
         single = solve(p_i, c.make_data(qs[i]))
         np.testing.assert_allclose(batched.joint_velocity[i], single.joint_velocity, atol=1e-9)
 
-    tip = c.frames.index(c.ctx.frames["tip"])
+    tip = c.frame_index("tip")
     goal = jnp.array([0.35, 0.05, 0.45])
 
     def tracking_error(gain_target):

@@ -1,7 +1,11 @@
 """What the training benchmarks read off a learning curve: the first evaluation at
 ≥ 90 % success, the one from which success stays there, and the per-variant summary
-over seeds (``None`` where a seed never got there)."""
+over seeds (``None`` where a seed never got there); the env package's import-time
+hygiene (importing it patches nothing in jax; the deprecated ``State`` name)."""
 
+import pytest
+
+from benchmarks.learning_curves import held_from, read_off, summarize
 from qpjax.envs import training
 
 
@@ -9,24 +13,45 @@ def curve(*successes):
     return [{"step": 100 * i, "wall_s": 10.0 * i, "success": s} for i, s in enumerate(successes)]
 
 
+def run(successes, **fields):
+    """A trainer's record (raw curve, no read-offs)."""
+    return {**fields, "curve": curve(*successes), "wall_s": 10.0 * len(successes), "finished": True}
+
+
 def test_first_reach_and_held_success():
-    flip = training.curve_record(curve(0.0, 1.0, 0.0, 0.95, 0.9), t0=0.0, finished=True)
+    flip = read_off(run((0.0, 1.0, 0.0, 0.95, 0.9)))
     assert (flip["steps_to_90"], flip["steps_to_90_held"], flip["final_success"]) == (100, 300, 0.9)
-    lost = training.curve_record(curve(0.0, 0.92, 0.5), t0=0.0, finished=True)
-    assert (lost["steps_to_90"], lost["steps_to_90_held"]) == (100, None)
-    assert training.held_from(curve(0.1, 0.2)) is None
-
-
-def test_summary_over_seeds_says_null_where_a_seed_missed_the_goal():
-    runs = [
-        dict(training.curve_record(curve(0.0, 1.0, 0.0, 1.0), 0.0, True), label="a", seed=0),
-        dict(training.curve_record(curve(0.0, 0.0, 0.95, 0.97), 0.0, True), label="a", seed=1),
-        dict(training.curve_record(curve(0.0, 0.3, 0.5, 0.2), 0.0, True), label="a", seed=2),
-        dict(training.curve_record(curve(0.0, 0.95, 0.91), 0.0, True), label="b", seed=0),
-        dict(training.curve_record(curve(0.0, 0.5, 0.92), 0.0, True), label="b", seed=1),
-        dict(training.curve_record(curve(0.0, 0.1), 0.0, True), label="c", seed=0),
+    lost = read_off(run((0.0, 0.92, 0.5)))
+    assert (lost["steps_to_90"], lost["steps_to_90_held"], lost["wall_s_to_90"]) == (100, None, 10.0)
+    assert held_from(curve(0.1, 0.2)) is None
+    # the result files' key order: the read-offs right after the curve
+    assert list(read_off(run((0.5,), label="a", seed=0))) == [
+        "label",
+        "seed",
+        "curve",
+        "steps_to_90",
+        "wall_s_to_90",
+        "steps_to_90_held",
+        "final_success",
+        "wall_s",
+        "finished",
     ]
-    summary = training.summarize(runs)
+    assert read_off(run(()))["final_success"] is None
+
+
+@pytest.mark.parametrize("with_read_offs", [False, True])
+def test_summary_over_seeds_says_null_where_a_seed_missed_the_goal(with_read_offs):
+    runs = [
+        run((0.0, 1.0, 0.0, 1.0), label="a", seed=0),
+        run((0.0, 0.0, 0.95, 0.97), label="a", seed=1),
+        run((0.0, 0.3, 0.5, 0.2), label="a", seed=2),
+        run((0.0, 0.95, 0.91), label="b", seed=0),
+        run((0.0, 0.5, 0.92), label="b", seed=1),
+        run((0.0, 0.1), label="c", seed=0),
+    ]
+    if with_read_offs:
+        runs = [read_off(r) for r in runs]
+    summary = summarize(runs)
     a = summary["a"]
     assert a["seeds"] == [0, 1, 2] and a["not_reached"] == 1 and a["not_held"] == 1
     # a budget is no time to 90 %: the mean and max are unknown, the min is the best seed's
@@ -52,10 +77,56 @@ def test_training_runners_write_outside_the_committed_results(tmp_path, capsys):
         out = Path(runner.parser().parse_args([]).out).resolve()
         assert common.RESULTS.resolve() not in (out, *out.parents)
         assert runner.parser().parse_args(["--out", "benchmarks/results"]).out == "benchmarks/results"
-    record = dict(training.curve_record(curve(0.0, 1.0), 0.0, True), label="auv-raw", seed=0)
+    record = read_off(run((0.0, 1.0), label="auv-raw", seed=0))
     path = tmp_path / f"ppo_auv_small_{training.device_kind()}.json"
     path.write_text(json.dumps({"runs": [record]}))
     assert train_ppo.main(["--variants", "auv-raw", "--seeds", "0", "--out", str(tmp_path)]) == 0
     printed = capsys.readouterr().out
     assert "auv-raw seed 0: already recorded" in printed and "skipped" in printed
     assert json.loads(path.read_text())["summary"]["auv-raw"]["steps_to_90_mean"] == 100
+
+
+def test_importing_the_brax_wrappers_patches_nothing(python_process):
+    """``ensure_brax_compat`` is called by the trainer, not at import; once called,
+    ``jax.device_put_replicated`` gives a stacked copy per device."""
+    python_process(
+        "import jax; had = hasattr(jax, 'device_put_replicated'); import qpjax.envs.brax_training; "
+        "assert hasattr(jax,'device_put_replicated') == had"
+    )
+    # as on jax >= 0.11 (the name gone): importing leaves it gone, the call puts back the replacement
+    python_process(
+        "import jax, numpy as np\n"
+        "getattr(jax, '_deprecations', {}).pop('device_put_replicated', None)\n"
+        "assert not hasattr(jax, 'device_put_replicated')\n"
+        "from qpjax.envs import brax_training\n"
+        "assert not hasattr(jax, 'device_put_replicated')\n"
+        "brax_training.ensure_brax_compat()\n"
+        "x = np.arange(6.0).reshape(2, 3)\n"
+        "y = jax.device_put_replicated(x, jax.devices())\n"
+        "np.testing.assert_array_equal(np.asarray(y), np.stack([x] * len(jax.devices())))"
+    )
+    import warnings
+
+    import jax
+    import numpy as np
+
+    from qpjax.envs.brax_training import ensure_brax_compat
+
+    ensure_brax_compat()
+    x = np.arange(6.0).reshape(2, 3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # jax < 0.11's own, deprecated
+        replicate = jax.device_put_replicated
+        assert callable(replicate)
+        stacked = replicate(x, jax.devices())
+    np.testing.assert_array_equal(np.asarray(stacked), np.stack([x] * len(jax.devices())))
+
+
+def test_env_state_is_envstate_and_state_is_its_deprecated_name():
+    import qpjax.envs
+    import qpjax.envs.state
+
+    for module in (qpjax.envs, qpjax.envs.state):
+        with pytest.warns(DeprecationWarning, match="EnvState"):
+            assert module.State is qpjax.envs.EnvState
+    assert "State" not in qpjax.envs.__all__ and "EnvState" in qpjax.envs.__all__

@@ -16,12 +16,15 @@ means no limit (the row is dropped by :func:`qpjax.solve_hierarchy`):
   force limit.
 """
 
+import warnings
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+from jax.typing import ArrayLike
 
 from qpjax.constraints.base import CommandLimits, Constraint, ConstraintRows
 from qpjax.context import BuildContext, State
@@ -31,14 +34,18 @@ from qpjax.variables import JOINT_FORCE, JOINT_VELOCITY
 
 
 @params_type
-class JointRangeParams(NamedTuple):
+class JointBoundsParams(NamedTuple):
+    """Two-sided bounds ``lower ≤ · ≤ upper`` per joint (positions, forces)."""
+
     lower: jax.Array  # (k,)
     upper: jax.Array  # (k,)
     active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
 
 @params_type
-class JointLimitParams(NamedTuple):
+class JointMaximumParams(NamedTuple):
+    """A symmetric bound ``|·| ≤ maximum`` per joint (velocities, accelerations)."""
+
     maximum: jax.Array  # (k,), symmetric: |·| <= maximum
     active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
 
@@ -48,7 +55,7 @@ def _joint_ids(ctx: BuildContext, idx):
     return [mujoco.mj_name2id(ctx.model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
 
 
-def model_position_limits(ctx: BuildContext, idx):
+def model_position_limits(ctx: BuildContext, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     m = ctx.model
     lo, hi = [], []
     for j in _joint_ids(ctx, idx):
@@ -61,7 +68,7 @@ def model_position_limits(ctx: BuildContext, idx):
     return np.asarray(lo), np.asarray(hi)
 
 
-def model_velocity_limits(ctx: BuildContext, idx):
+def model_velocity_limits(ctx: BuildContext, idx: np.ndarray) -> np.ndarray | None:
     m = ctx.model
     nid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, "velocity_limit")
     if nid < 0:
@@ -89,7 +96,7 @@ def _is_force_actuator(m: mujoco.MjModel, a: int) -> bool:
     )
 
 
-def actuator_force_range(m: mujoco.MjModel, a: int):
+def actuator_force_range(m: mujoco.MjModel, a: int) -> tuple[float, float] | None:
     """``(lo, hi)`` of the joint force actuator ``a`` can apply, or None if unknown
     (module docstring)."""
     gear = m.actuator_gear[a, 0]
@@ -102,7 +109,7 @@ def actuator_force_range(m: mujoco.MjModel, a: int):
     return float(np.min(r)), float(np.max(r))
 
 
-def model_force_limits(ctx: BuildContext, idx):
+def model_force_limits(ctx: BuildContext, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     m = ctx.model
     lo, hi = [], []
     for j in _joint_ids(ctx, idx):
@@ -126,10 +133,10 @@ def model_force_limits(ctx: BuildContext, idx):
 
 
 class _JointConstraint(Constraint):
-    def __init__(self, joints=None):
+    def __init__(self, joints: Sequence[str] | None = None) -> None:
         self.joints = None if joints is None else tuple(joints)
 
-    def bind(self, ctx):
+    def bind(self, ctx: BuildContext) -> None:
         self._idx = ctx.joint_subset(self.joints)
         self._E = np.eye(ctx.nc)[self._idx]
 
@@ -142,10 +149,10 @@ class _JointConstraint(Constraint):
 class JointPositionConstraint(_JointConstraint):
     """``q_min ≤ q + dt v ≤ q_max``: the next position stays in range."""
 
-    def default_params(self, ctx):
-        return JointRangeParams(*model_position_limits(ctx, self._idx))
+    def default_params(self, ctx: BuildContext) -> JointBoundsParams:
+        return JointBoundsParams(*model_position_limits(ctx, self._idx))
 
-    def rows(self, params, state: State):
+    def rows(self, params: JointBoundsParams, state: State) -> ConstraintRows:
         q = state.kin.q[self._idx]
         return self._box(JOINT_VELOCITY, params.upper - q, q - params.lower, q.dtype, state.dt)
 
@@ -154,40 +161,44 @@ class JointVelocityConstraint(_JointConstraint):
     """``|v| ≤ v_max``. Default from the model's custom numeric ``velocity_limit``,
     or ``max_velocity`` given here."""
 
-    def __init__(self, joints=None, max_velocity=None):
+    def __init__(
+        self, joints: Sequence[str] | None = None, max_velocity: ArrayLike | Sequence[float] | None = None
+    ) -> None:
         super().__init__(joints)
         self.max_velocity = max_velocity
 
-    def default_params(self, ctx):
+    def default_params(self, ctx: BuildContext) -> JointMaximumParams:
         k = len(self._idx)
         if self.max_velocity is not None:
-            return JointLimitParams(np.asarray(self.max_velocity, np.float64) * np.ones(k))
+            return JointMaximumParams(np.asarray(self.max_velocity, np.float64) * np.ones(k))
         v = model_velocity_limits(ctx, self._idx)
         if v is None:
             raise ModelError(
                 "JointVelocityConstraint: the model has no velocity limits (custom numeric "
                 "'velocity_limit'); pass max_velocity="
             )
-        return JointLimitParams(v)
+        return JointMaximumParams(v)
 
-    def rows(self, params, state):
+    def rows(self, params: JointMaximumParams, state: State) -> ConstraintRows:
         return self._box(JOINT_VELOCITY, params.maximum, params.maximum, state.kin.q.dtype)
 
-    def command_limits(self, params, state):
+    def command_limits(self, params: JointMaximumParams, state: State) -> CommandLimits:
         return CommandLimits(JOINT_VELOCITY, self._idx, -params.maximum, params.maximum)
 
 
 class JointAccelerationConstraint(_JointConstraint):
     """``|v − q̇| ≤ dt a_max``."""
 
-    def __init__(self, joints=None, max_acceleration=10.0):
+    def __init__(
+        self, joints: Sequence[str] | None = None, max_acceleration: ArrayLike | Sequence[float] = 10.0
+    ) -> None:
         super().__init__(joints)
         self.max_acceleration = max_acceleration
 
-    def default_params(self, ctx):
-        return JointLimitParams(np.asarray(self.max_acceleration, np.float64) * np.ones(len(self._idx)))
+    def default_params(self, ctx: BuildContext) -> JointMaximumParams:
+        return JointMaximumParams(np.asarray(self.max_acceleration, np.float64) * np.ones(len(self._idx)))
 
-    def rows(self, params, state):
+    def rows(self, params: JointMaximumParams, state: State) -> ConstraintRows:
         qd = state.kin.qdot[self._idx]
         da = state.dt * params.maximum
         return self._box(JOINT_VELOCITY, da + qd, da - qd, qd.dtype)
@@ -201,12 +212,22 @@ class JointForceConstraint(_JointConstraint):
 
     variables = (JOINT_FORCE,)
 
-    def default_params(self, ctx):
-        return JointRangeParams(*model_force_limits(ctx, self._idx))
+    def default_params(self, ctx: BuildContext) -> JointBoundsParams:
+        return JointBoundsParams(*model_force_limits(ctx, self._idx))
 
-    def rows(self, params, state):
+    def rows(self, params: JointBoundsParams, state: State) -> ConstraintRows:
         b = state.kin.bias[self._idx]
         return self._box(JOINT_FORCE, params.upper - b, b - params.lower, b.dtype)
 
-    def command_limits(self, params, state):
+    def command_limits(self, params: JointBoundsParams, state: State) -> CommandLimits:
         return CommandLimits(JOINT_FORCE, self._idx, params.lower, params.upper, state.kin.bias[self._idx])
+
+
+_RENAMED = {"JointRangeParams": "JointBoundsParams", "JointLimitParams": "JointMaximumParams"}
+
+
+def __getattr__(name):
+    if name in _RENAMED:
+        warnings.warn(f"{name} is now {_RENAMED[name]}", DeprecationWarning, stacklevel=2)
+        return globals()[_RENAMED[name]]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,12 +1,15 @@
 """Thruster constraints of the AUV controller."""
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from qpjax.constraints.base import CommandLimits, Constraint, ConstraintRows
+from qpjax.context import VehicleContext, VehicleState
 from qpjax.errors import ModelError
 from qpjax.params import params_type
 from qpjax.variables import JOINT_FORCE
@@ -31,7 +34,7 @@ class ThrustLimitConstraint(Constraint):
 
     variables = (JOINT_FORCE,)
 
-    def bind(self, ctx):
+    def bind(self, ctx: VehicleContext) -> None:
         m = ctx.model
         acts = np.asarray(ctx.actuators)
         if not np.all(m.actuator_ctrllimited[acts]):
@@ -40,18 +43,18 @@ class ThrustLimitConstraint(Constraint):
                 f"ThrustLimitConstraint: thrusters {', '.join(free)} have no ctrlrange; give them one in the model"
             )
 
-    def default_params(self, ctx):
+    def default_params(self, ctx: VehicleContext) -> ThrustLimitParams:
         r = ctx.model.actuator_ctrlrange[np.asarray(ctx.actuators)]
         return ThrustLimitParams(r[:, 0].copy(), r[:, 1].copy())
 
-    def rows(self, params, state):
+    def rows(self, params: ThrustLimitParams, state: VehicleState) -> ConstraintRows:
         nt = state.kin.B.shape[1]
         eye = jnp.eye(nt, dtype=state.kin.B.dtype)
         return ConstraintRows(
             {JOINT_FORCE: jnp.concatenate([eye, -eye])}, jnp.concatenate([params.upper, -params.lower])
         )
 
-    def command_limits(self, params, state):
+    def command_limits(self, params: ThrustLimitParams, state: VehicleState) -> CommandLimits:
         return CommandLimits(JOINT_FORCE, np.arange(state.kin.B.shape[1]), params.lower, params.upper)
 
 
@@ -62,13 +65,13 @@ class ThrustRateConstraint(Constraint):
 
     variables = (JOINT_FORCE,)
 
-    def __init__(self, max_rate=200.0):
+    def __init__(self, max_rate: ArrayLike | Sequence[float] = 200.0) -> None:
         self.max_rate = max_rate
 
-    def default_params(self, ctx):
+    def default_params(self, ctx: VehicleContext) -> ThrustRateParams:
         return ThrustRateParams(np.asarray(self.max_rate, np.float64) * np.ones(ctx.nt))
 
-    def rows(self, params, state):
+    def rows(self, params: ThrustRateParams, state: VehicleState) -> ConstraintRows:
         nt = state.kin.B.shape[1]
         eye = jnp.eye(nt, dtype=state.kin.B.dtype)
         step = state.dt * params.maximum

@@ -92,8 +92,8 @@ class AUVController(ControllerBase):
             raise ConfigurationError(f"dt must be a positive number of seconds, got {dt!r}")
         th = kinematics.vehicle_thrusters(model, vehicle, thrusters)
         ctx = VehicleContext(model, float(dt), th.body, th.dof, th.names, th.actuators, th.sites, th.gears, {})
-        ctx.frame("world")
-        ctx.frame(vehicle)
+        ctx.frame_index("world")
+        ctx.frame_index(vehicle)
         super().__init__(ctx, options)
         self.vehicle = vehicle
 

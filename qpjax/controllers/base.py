@@ -8,15 +8,17 @@ A controller subclass decides the variables, the kinematics it computes from
 
 from __future__ import annotations
 
+import copy
 import warnings
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+from mujoco import mjx
 
-from qpjax import _startup, rotation
+from qpjax import _startup, kinematics, rotation
 from qpjax.constraints.base import Constraint
 from qpjax.errors import ArgumentTypeError, ConfigurationError, ShapeError, UsageError
 from qpjax.solver.hierarchy import level_task_errors, levels_by_priority
@@ -25,9 +27,6 @@ from qpjax.solver.status import Status
 from qpjax.solver.terms import Inequality, LeastSquares
 from qpjax.tasks.base import Task
 from qpjax.variables import Variables
-
-if TYPE_CHECKING:
-    from mujoco import mjx
 
 
 class TaskEntry(NamedTuple):
@@ -99,8 +98,6 @@ def check_values(params: dict):
 
 def check_data(model: mujoco.MjModel, data) -> None:
     """Raise unless ``data`` is an ``mjx.Data`` of ``model``'s sizes."""
-    from mujoco import mjx
-
     if isinstance(data, mujoco.MjData):
         raise ConfigurationError(
             "solve takes an mjx.Data, got a mujoco.MjData: pass controller.make_data(d.qpos, d.qvel) "
@@ -160,6 +157,7 @@ class ControllerBase:
             raise ConfigurationError(f"task {name!r}: weight must be finite and >= 0, got {weight!r}")
         for var in task.variables:
             self._check_variable(f"task {name!r} ({type(task).__name__})", var)
+        task = copy.copy(task)  # the controller's own: what bind resolves is kept per controller
         task.bind(self.ctx)
         _check_params_protocol(f"task {name!r}", task, self.ctx, ("weight", "active"))
         self.spec.tasks[name] = TaskEntry(task, prio)
@@ -176,6 +174,7 @@ class ControllerBase:
             )
         for var in constraint.variables:
             self._check_variable(f"constraint {name!r} ({type(constraint).__name__})", var)
+        constraint = copy.copy(constraint)  # the controller's own, as for tasks
         constraint.bind(self.ctx)
         _check_params_protocol(f"constraint {name!r}", constraint, self.ctx, ("active",))
         self.spec.constraints[name] = constraint
@@ -229,12 +228,20 @@ class BuiltController:
         self.frames = tuple(self.ctx.frames.values())
         self._defaults = default_params(self.spec, self.ctx)
 
+    def frame_index(self, name: str) -> int:
+        """Index of frame ``name`` into the command's kinematics (``pos``/``rot``):
+        a body or site that one of the controller's tasks or constraints uses."""
+        if name not in self.ctx.frames:
+            raise ConfigurationError(
+                f"frame {name!r} is not used by this controller's tasks or constraints; "
+                f"its frames: {', '.join(self.ctx.frames)}"
+            )
+        return list(self.ctx.frames).index(name)
+
     @property
     def mjx_model(self) -> mjx.Model:
         """The device copy of the model, put again if ``jax_enable_x64`` changed
         since (its arrays' widths follow the flag)."""
-        from qpjax import kinematics
-
         x64 = bool(jax.config.jax_enable_x64)
         if x64 not in self._device_model:
             with jax.ensure_compile_time_eval():  # concrete arrays, also when first asked inside a trace
@@ -250,7 +257,7 @@ class BuiltController:
     def make_data(self, qpos: jax.Array | None = None, qvel: jax.Array | None = None) -> mjx.Data:
         """An ``mjx.Data`` of this model with ``qpos``/``qvel`` set (defaults:
         ``qpos0``, 0), in the dtype of ``qpos``."""
-        return make_data(self.mjx_model, qpos, qvel)
+        return data_at(self.mjx_model, qpos, qvel)
 
     def _params(self, params: dict, dtype) -> dict:
         """``params`` checked against :meth:`init_params`'s structure, cast to ``dtype``."""
@@ -368,14 +375,12 @@ def default_params(spec: ControllerSpec, ctx) -> dict:
     return params
 
 
-def make_data(mjx_model: mjx.Model, qpos: jax.Array | None = None, qvel: jax.Array | None = None) -> mjx.Data:
+def data_at(mjx_model: mjx.Model, qpos: jax.Array | None = None, qvel: jax.Array | None = None) -> mjx.Data:
     """An ``mjx.Data`` of ``mjx_model`` with ``qpos``/``qvel`` set (defaults: ``qpos0``, 0).
 
     Its floating-point fields take the dtype of ``qpos`` when given (float32
     ``qpos`` gives a float32 state also under ``jax_enable_x64``)."""
-    from qpjax import kinematics
-
-    d = kinematics.make_data(mjx_model)
+    d = kinematics.blank_data(mjx_model)
     for name, value, size in (("qpos", qpos, mjx_model.nq), ("qvel", qvel, mjx_model.nv)):
         if value is not None and np.shape(value) != (size,):
             raise ShapeError(

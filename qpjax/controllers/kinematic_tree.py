@@ -103,7 +103,7 @@ class KinematicTreeController(ControllerBase):
         dofs, qpos_idx = kinematics.joint_dofs(model, joints)
         names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(model.dof_jntid[d])) for d in dofs)
         ctx = BuildContext(model, float(dt), names, tuple(dofs), tuple(qpos_idx))
-        ctx.frame("world")
+        ctx.frame_index("world")
         super().__init__(ctx, options)
         self.velocity_output, self.force_output = velocity_output, force_output
         self.include_bias = include_bias_force_in_command

@@ -30,11 +30,12 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.typing import DTypeLike
 
 from qpjax.solver import linalg, nullspace
 
 
-def row_rank_tolerance(dtype) -> float:
+def row_rank_tolerance(dtype: DTypeLike) -> float:
     """Remainder (rows of unit norm) below which a working row counts as
     dependent on the rows before it: 1e-4 in float32, ``√eps`` in float64. Rows of
     the problem as posed that are nearly dependent (joint limits of two joints
@@ -74,7 +75,16 @@ def _backward(T, b, keep, free):
     return jnp.stack(z) if z else b
 
 
-def equality_qp(Q, q, G, h, working, score, rank_tolerance, differentiable: bool = True):
+def equality_qp(
+    Q: jax.Array,
+    q: jax.Array,
+    G: jax.Array,
+    h: jax.Array,
+    working: jax.Array,
+    score: jax.Array,
+    rank_tolerance: float,
+    differentiable: bool = True,
+) -> tuple[jax.Array, jax.Array]:
     """``(w (n,), z (p,))``: the QP's optimum with the rows of ``working (p,) bool``
     held as equalities (module docstring). At most ``n`` rows can be
     independent: the ``min(p, n)`` working rows of largest ``score`` are held.
@@ -117,7 +127,7 @@ def equality_qp(Q, q, G, h, working, score, rank_tolerance, differentiable: bool
     return w, jnp.zeros((p,), Q.dtype).at[idx].add(z_w)
 
 
-def nonnegative_shift(z, nu, mask, rows):
+def nonnegative_shift(z: jax.Array, nu: jax.Array, mask: jax.Array, rows: jax.Array) -> jax.Array:
     """``z + t ν`` with ``t`` chosen to bring ``min_i (z_i + t ν_i)`` over ``mask`` up to
     0 where it can (the smallest such ``|t|``), else as close as it goes. ``ν``
     is a null direction of ``rows`` (the projection of the rows' 0/1 mask onto
@@ -144,7 +154,16 @@ def nonnegative_shift(z, nu, mask, rows):
 
 
 @partial(jax.custom_vjp, nondiff_argnums=(6,))
-def refined_solution(Q, q, G, h, working, score, rank_tolerance, w):
+def refined_solution(
+    Q: jax.Array,
+    q: jax.Array,
+    G: jax.Array,
+    h: jax.Array,
+    working: jax.Array,
+    score: jax.Array,
+    rank_tolerance: float,
+    w: jax.Array,
+) -> jax.Array:
     """``w``, the optimum :func:`refine` found for the working set ``working``,
     with the derivatives of :func:`equality_qp` there (the exact implicit
     derivatives of the QP for that active set), which the backward pass alone
@@ -167,7 +186,17 @@ def _refined_bwd(rank_tolerance, res, g):
 refined_solution.defvjp(_refined_fwd, _refined_bwd)
 
 
-def refine(Q, q, G, h, w0, working, score, iterations: int, rank_tolerance: float) -> Refined:
+def refine(
+    Q: jax.Array,
+    q: jax.Array,
+    G: jax.Array,
+    h: jax.Array,
+    w0: jax.Array,
+    working: jax.Array,
+    score: jax.Array,
+    iterations: int,
+    rank_tolerance: float,
+) -> Refined:
     """Primal active-set steps (module docstring) from the feasible point ``w0``
     whose rows ``working (p,) bool`` are on their bounds; ``score (p,)`` ranks
     rows where more than ``n`` are in the working set. Where no working set is

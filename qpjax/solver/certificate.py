@@ -35,7 +35,7 @@ import jax.numpy as jnp
 from qpjax.solver import linalg
 
 
-def box_of_rows(G, h):
+def box_of_rows(G: jax.Array, h: jax.Array) -> tuple[jax.Array, jax.Array]:
     """``(lo (n,), hi (n,))``: the bounds on each coordinate of ``x`` given by the
     rows ``G x ≤ h`` with exactly one nonzero entry (``±inf`` where none)."""
     single = jnp.sum(G != 0, axis=1) == 1
@@ -47,7 +47,20 @@ def box_of_rows(G, h):
     return lo, hi
 
 
-def gap_bound(Q, R, L, q, G, h, w, s, z, lo, hi, x):
+def gap_bound(
+    Q: jax.Array,
+    R: jax.Array,
+    L: jax.Array,
+    q: jax.Array,
+    G: jax.Array,
+    h: jax.Array,
+    w: jax.Array,
+    s: jax.Array,
+    z: jax.Array,
+    lo: jax.Array,
+    hi: jax.Array,
+    x: jax.Array,
+) -> jax.Array:
     """The bound of the module docstring at the feasible point ``w`` (``x`` the
     same point in the box's coordinates, ``s`` the slacks ``h − G w``) with
     multipliers ``z ≥ 0``. ``Q = Q₀ + R`` and ``L`` its Cholesky factor."""

@@ -197,10 +197,10 @@ def _cleaned_terms(terms):
 
 def _update_score(score, z, slack, h, ok, opts: SolverOptions):
     """The held-row score after a solved level: the global rows strongly active
-    there (multiplier above ``active_tolerance`` and above the slack, in the
+    there (multiplier above ``active_multiplier`` and above the slack, in the
     problem as posed) get the largest multiplier seen; a row the level's answer
     left (slack above ``√eps (1 + |h|)``) is no longer held."""
-    strong = ok & (z > opts.active_tolerance) & (z > slack)
+    strong = ok & (z > opts.active_multiplier) & (z > slack)
     score = jnp.where(strong, jnp.maximum(score, z), score)
     left = slack > jnp.sqrt(jnp.finfo(slack.dtype).eps) * (1.0 + jnp.abs(h))
     return jnp.where(ok & left, 0.0, score)
@@ -254,6 +254,41 @@ def solve_hierarchy(
     Every array may carry batch axes through ``jax.vmap``; the structure (number
     of levels, term types, shapes) is static, every value is traced.
     """
+    split, glob, n, dtype = _prepare(levels, inequalities, equalities)
+    opts = options.resolved(dtype)
+    outcomes = _solve_levels(split, glob, n, dtype, opts)
+    fallback = jnp.zeros((n,), dtype) if fallback is None else _clean(jnp.asarray(fallback, dtype))
+    return _assemble(outcomes, fallback)
+
+
+class _Globals(NamedTuple):
+    """The global constraints, cleaned: ``given`` as the user wrote them (the
+    feasibility check), ``ineq`` / ``eq`` with unit-norm rows (the solver's),
+    ``ok`` whether every entry was finite."""
+
+    given: tuple
+    ineq: tuple
+    eq: tuple
+    ok: jax.Array
+
+
+class _LevelOutcome(NamedTuple):
+    """One level's answer as :func:`_assemble` needs it."""
+
+    level: Level  # cleaned, rows normalized
+    x: jax.Array  # its solution where solved, else the point handed down
+    solved: jax.Array
+    converged: jax.Array
+    residual: jax.Array
+    gap: jax.Array
+    refined: jax.Array
+    uncertified: jax.Array | None  # level 0 only: its iterate, safe to send though not certified
+    x_uncertified: jax.Array | None
+
+
+def _prepare(levels, inequalities, equalities):
+    """Stage 1: the levels split into term groups, the inputs checked, the common
+    dtype; the global constraints cast and cleaned (:class:`_Globals`)."""
     if isinstance(levels, _TERMS):
         levels = [levels]
     split = [_split_level(lv, k) for k, lv in enumerate(levels)]
@@ -270,82 +305,104 @@ def solve_hierarchy(
     dtype = jnp.result_type(*arrays, jnp.float32)
     if not jnp.issubdtype(dtype, jnp.floating):
         dtype = jnp.float32
-    opts = options.resolved(dtype)
-    cast = lambda terms: tuple(type(t)(*[jnp.asarray(a, dtype) for a in t]) for t in terms)
+    glob_ineq, glob_eq = _drop_open_rows(_cast(inequalities, dtype)), _cast(equalities, dtype)
+    glob = _Globals(
+        _cleaned_terms(glob_ineq + glob_eq),
+        _normalize_rows(_cleaned_terms(glob_ineq)),
+        _normalize_rows(_cleaned_terms(glob_eq)),
+        _finite(*[a for t in glob_ineq + glob_eq for a in t]),
+    )
+    return split, glob, n, dtype
 
-    glob_ineq, glob_eq = _drop_open_rows(cast(inequalities)), cast(equalities)
-    glob_ok = _finite(*[a for t in glob_ineq + glob_eq for a in t])
-    glob_given = _cleaned_terms(glob_ineq + glob_eq)  # the rows as given, for the feasibility check
-    glob_ineq, glob_eq = _normalize_rows(_cleaned_terms(glob_ineq)), _normalize_rows(_cleaned_terms(glob_eq))
+
+def _cast(terms, dtype):
+    return tuple(type(t)(*[jnp.asarray(a, dtype) for a in t]) for t in terms)
+
+
+def _solve_levels(split, glob: _Globals, n, dtype, opts: SolverOptions) -> list[_LevelOutcome]:
+    """Stage 2: the levels in order (a Python loop over static structure), each
+    solved in the set the levels above left it (:mod:`qpjax.solver.level`) and
+    judged: solved where its inputs are finite, its certificate passes and every
+    row as given holds in its answer; a level not solved hands down the point it
+    was given."""
     solve_level = solve_level_nullspace if opts.method == "nullspace" else solve_level_band
-
-    fallback = jnp.zeros((n,), dtype) if fallback is None else _clean(jnp.asarray(fallback, dtype))
     x_prev = jnp.zeros((n,), dtype)
     task_rows: list[jax.Array] = []
-    G_glob = stack([t.G for t in glob_ineq], n, dtype)
-    h_glob = jnp.concatenate([t.h for t in glob_ineq]) if glob_ineq else jnp.zeros((0,), dtype)
+    G_glob = stack([t.G for t in glob.ineq], n, dtype)
+    h_glob = jnp.concatenate([t.h for t in glob.ineq]) if glob.ineq else jnp.zeros((0,), dtype)
     p_glob = G_glob.shape[0]
     score = jnp.zeros((p_glob,), dtype)
     hold_active = opts.method == "nullspace" and opts.freeze_active and p_glob > 0
-    level_x, solved, converged, residuals, gaps, refined, levels = [], [], [], [], [], [], []
-    safe_x0 = jnp.bool_(False)
+    outcomes = []
     for k, lv in enumerate(split):
-        lv = Level(*(cast(group) for group in lv))
+        lv = Level(*(_cast(group, dtype) for group in lv))
         lv = lv._replace(inequalities=_drop_open_rows(lv.inequalities))
-        level_ok = glob_ok & _finite(*[a for grp in lv for t in grp for a in t])
+        level_ok = glob.ok & _finite(*[a for grp in lv for t in grp for a in t])
         lv = Level(*(_cleaned_terms(group) for group in lv))
-        given = glob_given + lv.inequalities + lv.equalities
+        given = glob.given + lv.inequalities + lv.equalities
         lv = lv._replace(inequalities=_normalize_rows(lv.inequalities), equalities=_normalize_rows(lv.equalities))
         held = _held_rows(G_glob, score, n) if hold_active and k > 0 else None
-        res = solve_level(opts, lv, task_rows, held, glob_ineq, glob_eq, x_prev, n, dtype)
-        x = res.x
-        violation = _given_rows_violation(given, x)
+        res = solve_level(opts, lv, task_rows, held, glob.ineq, glob.eq, x_prev, n, dtype)
+        violation = _given_rows_violation(given, res.x)
         residual = jnp.maximum(res.residual, violation)
         conv = (residual <= opts.status_tolerance) & (res.gap <= opts.cost_tolerance)
-        finite = jnp.all(jnp.isfinite(x))
+        finite = jnp.all(jnp.isfinite(res.x))
         ok = level_ok & res.valid & conv & finite
+        uncertified = x_uncertified = None
         if k == 0:
             # not certified, but within every constraint row: a command safe to send
-            safe_x0 = ~ok & level_ok & res.valid & finite & (violation <= opts.status_tolerance)
-            x0 = jnp.where(finite, x, 0.0)
-        x = jnp.where(ok, x, x_prev)
+            uncertified = ~ok & level_ok & res.valid & finite & (violation <= opts.status_tolerance)
+            x_uncertified = jnp.where(finite, res.x, 0.0)
+        x = jnp.where(ok, res.x, x_prev)
         x = jnp.where(jnp.isfinite(x), x, 0.0)
-        level_x.append(x)
-        solved.append(ok)
-        converged.append(conv & jnp.isfinite(residual))
-        residuals.append(jnp.where(jnp.isfinite(residual), residual, jnp.inf))
-        gaps.append(jnp.where(jnp.isfinite(res.gap), res.gap, jnp.inf))
-        refined.append(res.refined & ok)
-        levels.append(lv)
+        outcomes.append(
+            _LevelOutcome(
+                lv,
+                x,
+                ok,
+                conv & jnp.isfinite(residual),
+                jnp.where(jnp.isfinite(residual), residual, jnp.inf),
+                jnp.where(jnp.isfinite(res.gap), res.gap, jnp.inf),
+                res.refined & ok,
+                uncertified,
+                x_uncertified,
+            )
+        )
         x_prev = x
         task_rows.extend(t.A for t in lv.costs)
         if hold_active:
             score = _update_score(score, res.z[:p_glob], res.slack[:p_glob], h_glob, ok, opts)
+    return outcomes
 
-    solved = jnp.stack(solved)
+
+def _assemble(outcomes: list[_LevelOutcome], fallback: jax.Array) -> HierarchySolution:
+    """Stage 3: the command (the last of the consecutive solved levels from the
+    top; else level 0's uncertified iterate where it is safe, else the
+    fallback), the status and each level's task error at the command."""
+    solved = jnp.stack([o.solved for o in outcomes])
     num_levels_solved = jnp.sum(jnp.cumprod(solved.astype(jnp.int32))).astype(jnp.int32)
-    uncertified = (num_levels_solved == 0) & safe_x0
-    x_out = jnp.where(uncertified, x0, fallback)
-    for k, xk in enumerate(level_x):
-        x_out = jnp.where(num_levels_solved > k, xk, x_out)
+    uncertified = (num_levels_solved == 0) & outcomes[0].uncertified
+    x_out = jnp.where(uncertified, outcomes[0].x_uncertified, fallback)
+    for k, o in enumerate(outcomes):
+        x_out = jnp.where(num_levels_solved > k, o.x, x_out)
     status = jnp.where(
-        num_levels_solved == len(split),
+        num_levels_solved == len(outcomes),
         Status.SOLUTION_FOUND,
         jnp.where(num_levels_solved > 0, Status.PARTIAL_SOLUTION_FOUND, Status.NO_SOLUTION),
     ).astype(jnp.int32)
-    task_error = jnp.stack([_task_error(lv, x_out) for lv in levels])
+    task_error = jnp.stack([_task_error(o.level, x_out) for o in outcomes])
     return HierarchySolution(
         x_out,
         status,
         num_levels_solved,
         solved,
-        jnp.stack(converged),
-        jnp.stack(residuals),
-        jnp.stack(level_x),
-        jnp.stack(gaps),
+        jnp.stack([o.converged for o in outcomes]),
+        jnp.stack([o.residual for o in outcomes]),
+        jnp.stack([o.x for o in outcomes]),
+        jnp.stack([o.gap for o in outcomes]),
         jax.lax.stop_gradient(jnp.where(jnp.isfinite(task_error), task_error, jnp.inf)),
         uncertified,
-        jnp.stack(refined),
+        jnp.stack([o.refined for o in outcomes]),
     )
 
 

@@ -60,14 +60,23 @@ def _mtv(A, y):
     return jnp.sum(A * y[:, None], axis=0)
 
 
-def kkt_factor(Q, G, s, z):
+def kkt_factor(Q: jax.Array, G: jax.Array, s: jax.Array, z: jax.Array) -> tuple[jax.Array, jax.Array]:
     """``(w, L)``: ``w = z/s (p,)`` and the Cholesky factor of ``H = Q + Gᵀ diag(w) G``."""
     w = z / s
     H = Q + jnp.sum(G[:, :, None] * (w[:, None] * G)[:, None, :], axis=0)
     return w, cholesky(H)
 
 
-def reduced_solve(G, s, z, w, L, r_x, r_s, r_z):
+def reduced_solve(
+    G: jax.Array,
+    s: jax.Array,
+    z: jax.Array,
+    w: jax.Array,
+    L: jax.Array,
+    r_x: jax.Array,
+    r_s: jax.Array,
+    r_z: jax.Array,
+) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Newton step ``(dx, ds, dz)`` of the linearised KKT system
 
         Q dx + Gᵀ dz = −r_x,   z∘ds + s∘dz = −r_s,   G dx + ds = −r_z
@@ -117,7 +126,7 @@ def _floor(v):
 INIT_BOUND = 1e3
 
 
-def initialize(Q, q, G, h) -> IPMState:
+def initialize(Q: jax.Array, q: jax.Array, G: jax.Array, h: jax.Array) -> IPMState:
     """CVXOPT's start: ``x`` minimises ``½xᵀQx + qᵀx + ½|Gx − h_c|²`` with
     ``h_c = clip(h, ±INIT_BOUND)``, then the residual ``Gx − h`` (``Gx − h_c``
     for ``z``) shifted into the positive orthant for ``s`` and ``z``."""
@@ -156,7 +165,7 @@ def _step(Q, q, G, h, state: IPMState) -> IPMState:
     return IPMState(x + alpha * dx, _keep_positive(s + alpha * ds), _keep_positive(z + alpha * dz))
 
 
-def residual(Q, q, G, h, state: IPMState) -> jax.Array:
+def residual(Q: jax.Array, q: jax.Array, G: jax.Array, h: jax.Array, state: IPMState) -> jax.Array:
     """``max(‖Qx + q + Gᵀz‖∞, ‖Gx + s − h‖∞, sᵀz / p)``: the stopping measure."""
     x, s, z = state
     r_x = _mv(Q, x) + q + _mtv(G, z)
@@ -164,7 +173,9 @@ def residual(Q, q, G, h, state: IPMState) -> jax.Array:
     return jnp.maximum(jnp.maximum(jnp.max(jnp.abs(r_x)), jnp.max(jnp.abs(r_z))), jnp.sum(s * z) / s.shape[0])
 
 
-def solve(Q, q, G, h, iterations: int, tolerance: float | None = None) -> IPMState:
+def solve(
+    Q: jax.Array, q: jax.Array, G: jax.Array, h: jax.Array, iterations: int, tolerance: float | None = None
+) -> IPMState:
     """Predictor-corrector steps from :func:`initialize`.
 
     Args:
@@ -196,7 +207,9 @@ def solve(Q, q, G, h, iterations: int, tolerance: float | None = None) -> IPMSta
     return jax.lax.while_loop(cond, lambda c: (c[0] + 1, _step(Q, q, G, h, c[1])), (0, state))[1]
 
 
-def centre(Q, q, G, h, state: IPMState, kappa: float, iterations: int) -> IPMState:
+def centre(
+    Q: jax.Array, q: jax.Array, G: jax.Array, h: jax.Array, state: IPMState, kappa: float, iterations: int
+) -> IPMState:
     """Newton steps from ``state`` towards the central-path point ``s∘z = κ``
     (damped to keep ``s, z > 0``): the relaxed solution whose implicit
     derivatives are smooth across active bounds."""

@@ -45,9 +45,8 @@ from qpjax.solver.options import SolverOptions
 from qpjax.solver.qp import QPSolution, duality_gap, kkt_residual, row_violation, solve_qp
 
 # primal active-set steps from the interior point's answer: a level with held
-# rows may have to release some (measured on the 3-level Panda, 1024 states:
-# 68 % of level solves are exact after 1 step, 99.5 % after 5), one without
-# only corrects the interior point's active set
+# rows may have to release some, one step each; a level without only corrects
+# the interior point's active set
 REFINE_ITERATIONS = 6
 REFINE_ITERATIONS_UNHELD = 2
 
@@ -243,6 +242,24 @@ def held_rows(G_glob, score, n):
     return G_glob[idx] * chosen[:, None], idx, chosen
 
 
+def _solve_qp(opts: SolverOptions, Q, q, G, h, C, d):
+    """The level QP ``min ½xᵀQx + qᵀx, Gx ≤ h, Cx = d`` by ``opts``' backend and settings."""
+    return solve_qp(
+        Q,
+        q,
+        G,
+        h,
+        C,
+        d,
+        iterations=opts.iterations,
+        tolerance=opts.stop_tolerance,
+        kappa=opts.kappa,
+        proximal=opts.proximal,
+        backend=opts.backend,
+        rank_tolerance=opts.rank_tolerance,
+    )
+
+
 def solve_level_nullspace(opts: SolverOptions, lv: Level, task_rows, held, glob_ineq, glob_eq, x_prev, n, dtype):
     """Solve and certify one level (module docstring).
 
@@ -291,20 +308,7 @@ def solve_level_nullspace(opts: SolverOptions, lv: Level, task_rows, held, glob_
     Q_F, q_F, _ = reduced_cost(H, g, P, x_b, opts, n)
     Q_F, q_F, sigma = normalize_cost(Q_F, q_F)
     G_F, h_F = reduced_rows(G_x, h_x, P, x_b)
-    sol = solve_qp(
-        Q_F,
-        q_F,
-        G_F,
-        h_F,
-        jnp.zeros((0, n), dtype),
-        jnp.zeros((0,), dtype),
-        iterations=opts.iterations,
-        tolerance=opts.tolerance,
-        kappa=opts.kappa,
-        proximal=opts.proximal,
-        backend=opts.backend,
-        rank_tolerance=opts.rank_tolerance,
-    )
+    sol = _solve_qp(opts, Q_F, q_F, G_F, h_F, jnp.zeros((0, n), dtype), jnp.zeros((0,), dtype))
     x_ipm = x_b + (sol.x if P is None else P @ sol.x)
 
     # the problem as posed, in w = x − x_E
@@ -377,27 +381,14 @@ def solve_level_band(opts: SolverOptions, lv: Level, task_rows, held, glob_ineq,
     ineq = list(glob_ineq) + list(lv.inequalities)
     A_up = stack(list(task_rows), n, dtype)
     target = A_up @ x_prev
-    band = jnp.full(target.shape, opts.band, dtype)
+    band = jnp.full(target.shape, opts.band_width, dtype)
     G = stack([t.G for t in ineq] + [A_up, -A_up], n, dtype)
     h = cat([t.h for t in ineq] + [target + band, band - target], dtype)
     eq = list(glob_eq) + list(lv.equalities)
     C = stack([e.C for e in eq], n, dtype)
     d = cat([e.d for e in eq], dtype)
     Q, g, sigma = normalize_cost(Q, g)
-    sol = solve_qp(
-        Q,
-        g,
-        G,
-        h,
-        C,
-        d,
-        iterations=opts.iterations,
-        tolerance=opts.tolerance,
-        kappa=opts.kappa,
-        proximal=opts.proximal,
-        backend=opts.backend,
-        rank_tolerance=opts.rank_tolerance,
-    )
+    sol = _solve_qp(opts, Q, g, G, h, C, d)
     residual = kkt_residual(Q, g, G, h, C, d, sol)
     if C.shape[0] == 0:
         Q_solved = linalg.add_diagonal(Q, opts.proximal)

@@ -19,8 +19,8 @@ def _dot(a, b):
 
 # Up to this size the factorisation and solves are unrolled into scalar
 # arithmetic (O(n³) expressions); above it they loop over columns with vector
-# operations (O(n) expressions): measured on the CPU, the 14-variable torque
-# controller compiled in 57 s and ran 30 % slower fully unrolled.
+# operations (O(n) expressions), which compile in a fraction of the time and run
+# faster at the torque controller's 14 variables (benchmarks/compile_times.py).
 SCALAR_UNROLL_MAX_N = 10
 
 

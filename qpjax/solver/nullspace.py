@@ -7,24 +7,20 @@ For ``F (r, n)``:
 
 Both are basis-free (an orthonormal null-space basis is not unique and jumps
 under perturbation when the null space has dimension ≥ 2), so their shape is
-static and they are smooth wherever the rank is locally constant. Two ways to
-compute them, with the same results wherever the rank is clear:
+static and they are smooth wherever the rank is locally constant.
 
-* ``"gram_schmidt"`` (default): the rows of ``F`` orthonormalised in order
-  (classical Gram–Schmidt, twice, unrolled over the static sizes), a row whose
-  remainder is below ``rtol`` times the largest row norm counted as dependent:
-  ``Q`` the orthonormal rows, ``P = I − QᵀQ``. The columns of ``F`` likewise,
-  ``F = Uᵀ R`` (``U (n, r)`` orthonormal rows, ``R`` upper triangular, a
-  dependent column's diagonal set to 1): ``R⁻¹ U b`` is a least-squares
-  solution of ``F x = b``, and ``F⁺ = (I − P) R⁻¹ U`` the one of least norm.
-  Neither step forms ``FᵀF`` or ``TᵀT`` (no squared condition number), and
-  both are elementwise arithmetic over O(r + n) expressions, like
-  :mod:`qpjax.solver.ipm`: a batched SVD (LAPACK / cuSOLVER per problem) was
-  most of a 2-level solve, and the earlier modified Gram–Schmidt with an
-  ``r × r`` normal-equation solve took 17 s to compile at ``27 × 7``
-  (2.3 s now; ``benchmarks/compile_times.py``).
-* ``"svd"``: one singular value decomposition ``F = U S Vᵀ`` with
-  ``σ_i ≤ rtol σ_max`` counted as zero (the reference in the tests).
+The rows of ``F`` are orthonormalised in order (classical Gram–Schmidt, twice,
+unrolled over the static sizes), a row whose remainder is below ``rtol`` times
+the largest row norm counted as dependent: ``Q`` the orthonormal rows,
+``P = I − QᵀQ``. The columns of ``F`` likewise, ``F = Uᵀ R`` (``U (n, r)``
+orthonormal rows, ``R`` upper triangular, a dependent column's diagonal set to
+1): ``R⁻¹ U b`` is a least-squares solution of ``F x = b``, and
+``F⁺ = (I − P) R⁻¹ U`` the one of least norm. Neither step forms ``FᵀF`` or
+``TᵀT`` (no squared condition number), and both are elementwise arithmetic over
+O(r + n) expressions, like :mod:`qpjax.solver.ipm`; a batched SVD is a library
+call per problem (LAPACK / cuSOLVER) and was most of a 2-level solve
+(``benchmarks/compile_times.py``). ``tests/test_nullspace.py`` checks both
+results and the derivatives against NumPy's float64 SVD and finite differences.
 
 Not the eigenvalues of ``FᵀF``, which square the condition number: in float32
 that leaked ~1e-3 of a lower level into a higher one. The SVD's own
@@ -43,20 +39,7 @@ import jax.numpy as jnp
 from qpjax.solver.linalg import back_substitute
 
 
-def _primal_svd(F, rtol):
-    r, n = F.shape
-    k = min(r, n)
-    U, sv, Vt = jnp.linalg.svd(F, full_matrices=True)  # U (r, r), sv (k,), Vt (n, n)
-    tiny = jnp.finfo(F.dtype).tiny
-    in_range = sv > jnp.maximum(rtol * sv[0], 1e3 * tiny)
-    Vr = Vt[:k] * in_range[:, None]  # (k, n): rows spanning range(Fᵀ)
-    P = jnp.eye(n, dtype=F.dtype) - Vr.T @ Vr
-    inv_sv = jnp.where(in_range, 1.0 / jnp.where(in_range, sv, 1.0), 0.0)
-    pinv = (Vt[:k].T * inv_sv[None, :]) @ U[:, :k].T
-    return pinv, P
-
-
-def _orthonormal_rows(F, rtol):
+def _orthonormal_rows(F: jax.Array, rtol: float) -> tuple[jax.Array, jax.Array]:
     """``(Q (r, n), T (r, r))`` with ``F = T Q`` on the kept rows: the rows of ``F``
     orthonormalised in order by classical Gram–Schmidt applied twice (CGS2, as
     orthogonal as the modified method applied twice, but each row is two
@@ -81,7 +64,7 @@ def _orthonormal_rows(F, rtol):
     return Q, T
 
 
-def _primal_gram_schmidt(F, rtol):
+def _primal_gram_schmidt(F: jax.Array, rtol: float) -> tuple[jax.Array, jax.Array]:
     n = F.shape[1]
     Q, _ = _orthonormal_rows(F, rtol)
     P = jnp.eye(n, dtype=F.dtype) - Q.T @ Q
@@ -93,19 +76,18 @@ def _primal_gram_schmidt(F, rtol):
     return X - P @ X, P
 
 
-METHODS = {"gram_schmidt": _primal_gram_schmidt, "svd": _primal_svd}
-
-
-@partial(jax.custom_jvp, nondiff_argnums=(1, 2))
-def decompose(F: jax.Array, rtol: float, method: str = "gram_schmidt"):
-    """``(F⁺ (n, r), P (n, n))`` of ``F (r, n)``; see the module docstring."""
-    return METHODS[method](F, rtol)
+@partial(jax.custom_jvp, nondiff_argnums=(1,))
+def decompose(F: jax.Array, rtol: float) -> tuple[jax.Array, jax.Array]:
+    """``(F⁺ (n, r), P (n, n))`` of ``F (r, n)``; a row (column) whose remainder
+    after the ones before it is below ``rtol`` times the largest row (column)
+    norm counts as dependent. See the module docstring."""
+    return _primal_gram_schmidt(F, rtol)
 
 
 @decompose.defjvp
-def _decompose_jvp(rtol, method, primals, tangents):
+def _decompose_jvp(rtol, primals, tangents):
     (F,), (dF,) = primals, tangents
-    pinv, P = METHODS[method](F, rtol)
+    pinv, P = _primal_gram_schmidt(F, rtol)
     A = pinv @ dF @ P
     dP = -A - A.T
     eye_r = jnp.eye(F.shape[0], dtype=F.dtype)

@@ -5,6 +5,8 @@ jitted function as an ordinary argument: changing it recompiles, changing any
 array does not.
 """
 
+import functools
+import warnings
 from dataclasses import dataclass, fields, replace
 from typing import ClassVar, Literal
 
@@ -30,10 +32,10 @@ class SolverOptions:
             as two-sided inequalities ``|A_j x - A_j x*| <= band``.
             ``benchmarks/freezing_methods.py`` compares them.
         iterations: interior-point iterations per level. With
-            ``tolerance=None`` (default) every problem runs exactly this many:
+            ``stop_tolerance=None`` (default) every problem runs exactly this many:
             fixed cost under ``vmap``, the mode for RL throughput. Otherwise the
             maximum.
-        tolerance: stop a level's solver when its KKT residual is below this
+        stop_tolerance: stop a level's solver when its KKT residual is below this
             (``max`` of the stationarity, primal residual and mean
             complementarity; qpax's own test cannot stop below about 1e-6).
             Under ``vmap`` every lane then runs until the slowest converges.
@@ -58,7 +60,7 @@ class SolverOptions:
         rank_tolerance: singular values of the frozen rows below
             ``rank_tolerance × σ_max`` count as zero (``"nullspace"``).
             ``None``: 1e-7 in float64, 1e-3 in float32.
-        band: half-width of the freezing band (``"band"``). ``None``: 1e-6 in
+        band_width: half-width of the freezing band (``method="band"``). ``None``: 1e-6 in
             float64, 1e-3 in float32.
         gradient: how a level's implicit gradients are taken.
             ``"active_set"`` (default): exactly, at the solution, with the rows
@@ -79,7 +81,7 @@ class SolverOptions:
             solver used for a level with both equalities and inequalities,
             which only the ``"band"`` method produces).
         freeze_active: (``"nullspace"``) a global inequality row strongly
-            active at a solved level (multiplier above ``active_tolerance`` and
+            active at a solved level (multiplier above ``active_multiplier`` and
             above its slack) is held at its value for the interior point of
             the levels below: without it a saturated level leaves the level
             below a feasible set with no interior, which a float32 interior
@@ -87,24 +89,30 @@ class SolverOptions:
             problem: the active-set refinement releases it where the level
             below wants to leave it, and the level is certified with it as an
             inequality (:mod:`qpjax.solver.level`).
-        active_tolerance: the multiplier (in the level's normalized cost units,
+        active_multiplier: the multiplier (in the level's normalized cost units,
             rows of unit max-norm) above which a row counts as strongly active.
+
+    The tolerances at a glance: ``stop_tolerance`` ends the interior point
+    early (a speed setting); ``status_tolerance`` and ``cost_tolerance`` decide
+    what counts as solved (the status); ``rank_tolerance`` decides which
+    frozen rows are independent (the structure). Old names (``tolerance``,
+    ``band``, ``active_tolerance``) are accepted with a ``DeprecationWarning``.
     """
 
     method: Method = "nullspace"
     iterations: int = 20
-    tolerance: float | None = None
+    stop_tolerance: float | None = None
     regularization: float = 1e-6
     proximal: float | None = None
     status_tolerance: float | None = None
     cost_tolerance: float | None = None
     rank_tolerance: float | None = None
-    band: float | None = None
+    band_width: float | None = None
     gradient_kappa: float | None = None
     backend: Literal["ipm", "pallas", "qpax"] = "ipm"
     gradient: Literal["active_set", "relaxed"] = "active_set"
     freeze_active: bool = True
-    active_tolerance: float = 1e-3
+    active_multiplier: float = 1e-3
 
     def __post_init__(self):
         if self.method not in ("nullspace", "band"):
@@ -113,8 +121,8 @@ class SolverOptions:
             raise ConfigurationError(f"iterations must be a positive int, got {self.iterations!r}")
         if self.backend not in ("ipm", "pallas", "qpax"):
             raise ConfigurationError(f"backend must be 'ipm', 'pallas' or 'qpax', got {self.backend!r}")
-        if self.backend == "pallas" and self.tolerance is not None:
-            raise ConfigurationError("backend='pallas' runs a fixed iteration count: leave tolerance None")
+        if self.backend == "pallas" and self.stop_tolerance is not None:
+            raise ConfigurationError("backend='pallas' runs a fixed iteration count: leave stop_tolerance None")
         if self.gradient not in ("active_set", "relaxed"):
             raise ConfigurationError(f"gradient must be 'active_set' or 'relaxed', got {self.gradient!r}")
         for f in fields(self):
@@ -130,7 +138,7 @@ class SolverOptions:
         "status_tolerance": (1e-5, 2e-3),
         "cost_tolerance": (1e-5, 1e-3),
         "rank_tolerance": (1e-7, 1e-3),
-        "band": (1e-6, 1e-3),
+        "band_width": (1e-6, 1e-3),
         "gradient_kappa": (1e-8, 1e-5),
     }
 
@@ -143,7 +151,29 @@ class SolverOptions:
             **{k: (f32 if single else f64) for k, (f64, f32) in self.DEFAULTS.items() if getattr(self, k) is None},
         )
 
+    def __getattr__(self, name: str):
+        if name in RENAMED:  # the deprecated field names, read
+            warnings.warn(f"SolverOptions.{name} is now {RENAMED[name]}", DeprecationWarning, stacklevel=2)
+            return getattr(self, RENAMED[name])
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
     @property
     def kappa(self) -> float | None:
         """The gradient relaxation handed to the QP solver (None: the exact active-set gradient)."""
         return self.gradient_kappa if self.gradient == "relaxed" else None
+
+
+RENAMED = {"tolerance": "stop_tolerance", "band": "band_width", "active_tolerance": "active_multiplier"}
+_dataclass_init = SolverOptions.__init__
+
+
+@functools.wraps(_dataclass_init)
+def _init(self, *args, **changes):
+    for old, new in RENAMED.items():
+        if old in changes:
+            warnings.warn(f"SolverOptions({old}=...) is now SolverOptions({new}=...)", DeprecationWarning, stacklevel=2)
+            changes[new] = changes.pop(old)
+    _dataclass_init(self, *args, **changes)
+
+
+SolverOptions.__init__ = _init

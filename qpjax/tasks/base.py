@@ -68,7 +68,7 @@ class Task(abc.ABC):
         return f"{type(self).__name__}({fields})"
 
 
-def selected(A, b, selection):
+def selected(A: jax.Array, b: jax.Array, selection: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Apply a 0/1 row selection: unselected rows become zero rows."""
     s = jnp.asarray(selection, b.dtype)
     return A * s[:, None], b * s

@@ -90,18 +90,18 @@ def _f(x):
 
 
 class _BodyTask(Task):
-    def __init__(self, frame: str, root: str = "world", reference: str = "world"):
+    def __init__(self, frame: str, root: str = "world", reference: str = "world") -> None:
         self.frame, self.root, self.reference = frame, root, reference
 
-    def bind(self, ctx: BuildContext):
-        self._body = ctx.frame(self.frame)
-        self._root = ctx.frame(self.root)
-        self._ref = ctx.frame(self.reference)
+    def bind(self, ctx: BuildContext) -> None:
+        self._body = ctx.frame_index(self.frame)
+        self._root = ctx.frame_index(self.root)
+        self._ref = ctx.frame_index(self.reference)
 
-    def jacobian(self, state: State):
+    def jacobian(self, state: State) -> jax.Array:
         return body_jacobian(state, self._body, self._root, self._ref)
 
-    def pose_in_reference(self, state: State):
+    def pose_in_reference(self, state: State) -> tuple[jax.Array, jax.Array]:
         k = state.kin
         R_ref = k.rot[self._ref]
         return R_ref.T @ (k.pos[self._body] - k.pos[self._ref]), R_ref.T @ k.rot[self._body]
@@ -139,10 +139,10 @@ class _BodyTask(Task):
 class BodyVelocityTask(_BodyTask):
     """``‖S (J v − v*)‖²``: the frame moves with twist ``v* (6,)`` (reference frame)."""
 
-    def default_params(self, ctx):
+    def default_params(self, ctx: BuildContext) -> BodyVelocityParams:
         return BodyVelocityParams(np.zeros(6), _f(1.0), np.ones(6))
 
-    def terms(self, params, state):
+    def terms(self, params: BodyVelocityParams, state: State) -> list[TaskTerm]:
         A, b = selected(self.jacobian(state), params.target, params.selection)
         return [TaskTerm(0, {JOINT_VELOCITY: A}, b, params.weight)]
 
@@ -150,11 +150,11 @@ class BodyVelocityTask(_BodyTask):
 class BodyPositionTask(_BodyTask):
     """``‖S (J_v v − v_ff − K (p* − p))‖²`` (3 rows)."""
 
-    def default_params(self, ctx):
+    def default_params(self, ctx: BuildContext) -> BodyPositionParams:
         p, _ = self._default_pose(ctx)
         return BodyPositionParams(p, np.zeros(3), _f(10.0), _f(1.0), np.ones(3))
 
-    def terms(self, params, state):
+    def terms(self, params: BodyPositionParams, state: State) -> list[TaskTerm]:
         A, b = self._position_rows(state, self.jacobian(state), params.target, params.feedforward, params.gain)
         A, b = selected(A, b, params.selection)
         return [TaskTerm(0, {JOINT_VELOCITY: A}, b, params.weight)]
@@ -163,11 +163,11 @@ class BodyPositionTask(_BodyTask):
 class BodyOrientationTask(_BodyTask):
     """``‖S (J_ω v − ω_ff − K log(R* Rᵀ))‖²`` (3 rows); target a quaternion ``[w,x,y,z]``."""
 
-    def default_params(self, ctx):
+    def default_params(self, ctx: BuildContext) -> BodyOrientationParams:
         _, quat = self._default_pose(ctx)
         return BodyOrientationParams(quat, np.zeros(3), _f(10.0), _f(1.0), np.ones(3))
 
-    def terms(self, params, state):
+    def terms(self, params: BodyOrientationParams, state: State) -> list[TaskTerm]:
         A, b = self._orientation_rows(state, self.jacobian(state), params.target, params.feedforward, params.gain)
         A, b = selected(A, b, params.selection)
         return [TaskTerm(0, {JOINT_VELOCITY: A}, b, params.weight)]
@@ -180,19 +180,24 @@ class BodyPoseTask(_BodyTask):
     orientation one level below the position."""
 
     def __init__(
-        self, frame, root="world", reference="world", position_priority: int = 0, orientation_priority: int = 0
-    ):
+        self,
+        frame: str,
+        root: str = "world",
+        reference: str = "world",
+        position_priority: int = 0,
+        orientation_priority: int = 0,
+    ) -> None:
         super().__init__(frame, root, reference)
         for name, v in (("position_priority", position_priority), ("orientation_priority", orientation_priority)):
             if not isinstance(v, int) or v < 0:
                 raise ConfigurationError(f"{name} must be an int >= 0, got {v!r}")
         self.position_priority, self.orientation_priority = position_priority, orientation_priority
 
-    def default_params(self, ctx):
+    def default_params(self, ctx: BuildContext) -> BodyPoseParams:
         p, quat = self._default_pose(ctx)
         return BodyPoseParams(p, quat, np.zeros(6), _f(10.0), _f(10.0), _f(1.0), _f(1.0), _f(1.0), np.ones(6))
 
-    def terms(self, params, state):
+    def terms(self, params: BodyPoseParams, state: State) -> list[TaskTerm]:
         J = self.jacobian(state)
         Ap, bp = self._position_rows(state, J, params.position_target, params.feedforward[:3], params.position_gain)
         Ao, bo = self._orientation_rows(
@@ -210,10 +215,10 @@ class BodyAccelerationTask(_BodyTask):
     """``‖S (J (v − q̇)/dt − a*)‖²``: the spatial acceleration over the next period.
     The drift term ``J̇ q̇`` is neglected (it is second order in ``q̇``)."""
 
-    def default_params(self, ctx):
+    def default_params(self, ctx: BuildContext) -> BodyAccelerationParams:
         return BodyAccelerationParams(np.zeros(6), _f(1.0), np.ones(6))
 
-    def terms(self, params, state):
+    def terms(self, params: BodyAccelerationParams, state: State) -> list[TaskTerm]:
         J = self.jacobian(state)
         A, b = selected(J / state.dt, params.target + J @ state.kin.qdot / state.dt, params.selection)
         return [TaskTerm(0, {JOINT_VELOCITY: A}, b, params.weight)]
@@ -226,10 +231,10 @@ class BodyForceTask(_BodyTask):
 
     variables = (JOINT_FORCE,)
 
-    def default_params(self, ctx):
+    def default_params(self, ctx: BuildContext) -> BodyForceParams:
         return BodyForceParams(np.zeros(6), _f(1.0), np.ones(6))
 
-    def terms(self, params, state):
+    def terms(self, params: BodyForceParams, state: State) -> list[TaskTerm]:
         J = self.jacobian(state)
         s = jnp.asarray(params.selection, J.dtype)
         nc = J.shape[1]

@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from qpjax.context import State
+from qpjax.context import BuildContext, State
 from qpjax.errors import ConfigurationError, ShapeError
 from qpjax.params import params_type
 from qpjax.tasks.base import Task, TaskTerm, selected
@@ -32,7 +32,7 @@ class GenericTask(Task):
         params: default user params pytree (traced).
     """
 
-    def __init__(self, fn: Callable, rows: int, variable: str = JOINT_VELOCITY, params: Any = ()):
+    def __init__(self, fn: Callable, rows: int, variable: str = JOINT_VELOCITY, params: Any = ()) -> None:
         if variable not in ORDER:
             raise ConfigurationError(f"variable must be one of {ORDER}, got {variable!r}")
         if not isinstance(rows, int) or rows < 1:
@@ -40,10 +40,10 @@ class GenericTask(Task):
         self.fn, self.rows, self.variable, self.params = fn, rows, variable, params
         self.variables = (variable,)
 
-    def default_params(self, ctx):
+    def default_params(self, ctx: BuildContext) -> GenericParams:
         return GenericParams(self.params, np.asarray(1.0), np.ones(self.rows))
 
-    def terms(self, params, state: State):
+    def terms(self, params: GenericParams, state: State) -> list[TaskTerm]:
         A, b = self.fn(params.user, state.kin)
         nc = state.kin.q.shape[0]
         if jnp.shape(A) != (self.rows, nc) or jnp.shape(b) != (self.rows,):

@@ -4,6 +4,7 @@ Rows ``k`` = size of the subset; ``E (k, nc)`` picks the subset from the
 controlled joints. Position-like tasks use a gain: ``v* = v_ff + K (q* − q)``.
 """
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
@@ -35,10 +36,10 @@ class JointTargetParams(NamedTuple):
 
 
 class _JointTask(Task):
-    def __init__(self, joints=None):
+    def __init__(self, joints: Sequence[str] | None = None) -> None:
         self.joints = None if joints is None else tuple(joints)
 
-    def bind(self, ctx: BuildContext):
+    def bind(self, ctx: BuildContext) -> None:
         self._idx = ctx.joint_subset(self.joints)
         self._E = np.eye(ctx.nc)[self._idx]
 
@@ -51,12 +52,12 @@ class JointPositionTask(_JointTask):
     """``‖S (E v − v_ff − K (q* − E q))‖²``. Default target: the model's ``qpos0``
     (use ``init_params`` overrides for a keyframe)."""
 
-    def default_params(self, ctx):
+    def default_params(self, ctx: BuildContext) -> JointPositionParams:
         q0 = np.asarray(ctx.model.qpos0)[np.asarray(ctx.qpos_idx)][self._idx]
         k = len(self._idx)
         return JointPositionParams(q0, np.zeros(k), np.asarray(10.0), np.asarray(1.0), np.ones(k))
 
-    def terms(self, params, state: State):
+    def terms(self, params: JointPositionParams, state: State) -> list[TaskTerm]:
         E = jnp.asarray(self._E, state.kin.q.dtype)
         b = params.feedforward + params.gain * (params.target - E @ state.kin.q)
         A, b = selected(E, b, params.selection)
@@ -66,10 +67,10 @@ class JointPositionTask(_JointTask):
 class JointVelocityTask(_JointTask):
     """``‖S (E v − v*)‖²``."""
 
-    def default_params(self, ctx):
+    def default_params(self, ctx: BuildContext) -> JointTargetParams:
         return self._target_params(0.0)
 
-    def terms(self, params, state):
+    def terms(self, params: JointTargetParams, state: State) -> list[TaskTerm]:
         A, b = selected(jnp.asarray(self._E, state.kin.q.dtype), params.target, params.selection)
         return [TaskTerm(0, {JOINT_VELOCITY: A}, b, params.weight)]
 
@@ -77,10 +78,10 @@ class JointVelocityTask(_JointTask):
 class JointAccelerationTask(_JointTask):
     """``‖S (E (v − q̇)/dt − a*)‖²``: joint accelerations over the next period."""
 
-    def default_params(self, ctx):
+    def default_params(self, ctx: BuildContext) -> JointTargetParams:
         return self._target_params(0.0)
 
-    def terms(self, params, state):
+    def terms(self, params: JointTargetParams, state: State) -> list[TaskTerm]:
         E = jnp.asarray(self._E, state.kin.q.dtype)
         A, b = selected(E / state.dt, params.target + E @ state.kin.qdot / state.dt, params.selection)
         return [TaskTerm(0, {JOINT_VELOCITY: A}, b, params.weight)]
@@ -91,9 +92,9 @@ class JointForceTask(_JointTask):
 
     variables = (JOINT_FORCE,)
 
-    def default_params(self, ctx):
+    def default_params(self, ctx: BuildContext) -> JointTargetParams:
         return self._target_params(0.0)
 
-    def terms(self, params, state):
+    def terms(self, params: JointTargetParams, state: State) -> list[TaskTerm]:
         A, b = selected(jnp.asarray(self._E, state.kin.q.dtype), params.target, params.selection)
         return [TaskTerm(0, {JOINT_FORCE: A}, b, params.weight)]
