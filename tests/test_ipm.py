@@ -12,7 +12,7 @@ import qpax
 import scipy.sparse as sp
 
 import qpjax
-from qpjax.solver import ipm, linalg, nullspace
+from qpjax.solver import ipm, linalg
 from qpjax.solver.qp import solve_qp
 
 N, P, B = 5, 12, 6
@@ -138,21 +138,6 @@ def test_backends_agree_on_a_hierarchy():
 def test_unknown_backend_is_an_error():
     with pytest.raises(ValueError, match="backend"):
         qpjax.SolverOptions(backend="osqp")
-
-
-@pytest.mark.parametrize("r,n,rank", [(6, 7, 6), (13, 7, 7), (9, 7, 5), (13, 14, 10), (3, 7, 2)])
-def test_gram_schmidt_projector_matches_numpy_pinv(r, n, rank):
-    """Full-rank, redundant (more rows than columns) and rank-deficient stacks."""
-    rng = np.random.default_rng(r * n + rank)
-    F = rng.normal(size=(r, rank)) @ rng.normal(size=(rank, n))
-    decompose = jax.jit(nullspace.decompose, static_argnums=(1, 2))
-    pinv, P = decompose(jnp.asarray(F), 1e-7, "gram_schmidt")
-    ref = np.linalg.pinv(F, rcond=1e-10)
-    np.testing.assert_allclose(pinv, ref, atol=1e-10 * (1 + np.abs(ref).max()))
-    np.testing.assert_allclose(P, np.eye(n) - ref @ F, atol=1e-10)
-    # float32 with the float32 rank tolerance: same projector to ~1e-6
-    pinv32, P32 = decompose(jnp.asarray(F, jnp.float32), 1e-3, "gram_schmidt")
-    np.testing.assert_allclose(P32, np.eye(n) - ref @ F, atol=5e-6)
 
 
 @pytest.mark.parametrize("n", [3, 7, 14])  # 14: above linalg.SCALAR_UNROLL_MAX_N (column loops)

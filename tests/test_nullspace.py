@@ -55,3 +55,17 @@ def test_derivatives_match_finite_differences():
         assert np.abs(fd_P).max() > 1e-2 and np.abs(fd_p).max() > 1e-2  # both move along this path
         assert np.allclose(dP, fd_P, atol=1e-6)
         assert np.allclose(dp, fd_p, atol=1e-6)
+
+
+@pytest.mark.parametrize("r,n,rank", [(6, 7, 6), (13, 7, 7), (9, 7, 5), (13, 14, 10), (3, 7, 2)])
+def test_gram_schmidt_projector_matches_numpy_pinv(r, n, rank):
+    """Full-rank, redundant (more rows than columns) and rank-deficient stacks."""
+    rng = np.random.default_rng(r * n + rank)
+    F = rng.normal(size=(r, rank)) @ rng.normal(size=(rank, n))
+    pinv, P = decompose(jnp.asarray(F), 1e-7)
+    ref = np.linalg.pinv(F, rcond=1e-10)
+    np.testing.assert_allclose(pinv, ref, atol=1e-10 * (1 + np.abs(ref).max()))
+    np.testing.assert_allclose(P, np.eye(n) - ref @ F, atol=1e-10)
+    # float32 with the float32 rank tolerance: same projector to ~1e-6
+    pinv32, P32 = decompose(jnp.asarray(F, jnp.float32), 1e-3)
+    np.testing.assert_allclose(P32, np.eye(n) - ref @ F, atol=5e-6)

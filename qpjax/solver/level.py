@@ -35,14 +35,17 @@ absent.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.typing import DTypeLike
 
 from qpjax.solver import active_set, certificate, linalg, nullspace
 from qpjax.solver.options import SolverOptions
 from qpjax.solver.qp import QPSolution, duality_gap, kkt_residual, row_violation, solve_qp
+from qpjax.solver.terms import Equality, Inequality
 
 # primal active-set steps from the interior point's answer: a level with held
 # rows may have to release some, one step each; a level without only corrects
@@ -83,15 +86,15 @@ class LevelResult(NamedTuple):
     refined: jax.Array
 
 
-def stack(rows, n, dtype):
+def stack(rows: Sequence[jax.Array], n: int, dtype: DTypeLike) -> jax.Array:
     return jnp.concatenate(rows, axis=0) if rows else jnp.zeros((0, n), dtype)
 
 
-def cat(vs, dtype):
+def cat(vs: Sequence[jax.Array], dtype: DTypeLike) -> jax.Array:
     return jnp.concatenate(vs) if vs else jnp.zeros((0,), dtype)
 
 
-def cost_matrices(lv: Level, n, dtype):
+def cost_matrices(lv: Level, n: int, dtype: DTypeLike) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``H = 2 Σ Aᵀ W A``, ``g = −2 Σ Aᵀ W b + Σ c``, and the terms' validity."""
     H = jnp.zeros((n, n), dtype)
     g = jnp.zeros((n,), dtype)
@@ -108,7 +111,7 @@ def cost_matrices(lv: Level, n, dtype):
     return H, g, valid
 
 
-def level_cost(lv: Level, x):
+def level_cost(lv: Level, x: jax.Array) -> jax.Array:
     """The level's cost ``Σ ‖A x − b‖²_W + cᵀx`` at ``x``, in the terms' units."""
     c = jnp.zeros((), jnp.result_type(x))
     for t in lv.costs:
@@ -119,14 +122,14 @@ def level_cost(lv: Level, x):
     return c
 
 
-def regularize(Q, opts: SolverOptions):
+def regularize(Q: jax.Array, opts: SolverOptions) -> jax.Array:
     """Add ``ε`` to the diagonal entries of ``Q`` below ``ε`` (the seed's rule)."""
     diag = jnp.diagonal(Q)
     eps = opts.regularization
     return Q + jnp.diag(jnp.where(diag < eps, eps, 0.0).astype(Q.dtype))
 
 
-def normalize_cost(Q, q):
+def normalize_cost(Q: jax.Array, q: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Divide a level's cost by ``σ = max(max Q_jj, max |q_j|)``: the argmin is the
     same, the interior point's multipliers become O(1) (constraint rows have unit
     norm), so ``H = Q + Gᵀ diag(z/s) G`` stays factorable, and the proximal
@@ -136,7 +139,7 @@ def normalize_cost(Q, q):
     return Q / sigma, q / sigma, sigma
 
 
-def unit_rows(F, rhs):
+def unit_rows(F: jax.Array, rhs: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Rows of ``F`` (and ``rhs``) scaled to unit 2-norm (zero rows stay zero):
     the rank tolerance is then per row, whatever the scale of each level.
     Returns ``(F, rhs, scale)``."""
@@ -145,7 +148,9 @@ def unit_rows(F, rhs):
     return F * scale[:, None], rhs * scale, scale
 
 
-def reduced_cost(H, g, P, x_base, opts: SolverOptions, n):
+def reduced_cost(
+    H: jax.Array, g: jax.Array, P: jax.Array | None, x_base: jax.Array, opts: SolverOptions, n: int
+) -> tuple[jax.Array, jax.Array, jax.Array]:
     """The cost in the step ``x = x_base + P u``: ``Q = P H P + P E P + μ (I − P)``
     (``E`` the seed's ``ε`` on the small diagonal entries of ``P H P``; the range
     part of ``u`` is decoupled, given the curvature ``μ`` of the level's costs,
@@ -160,7 +165,7 @@ def reduced_cost(H, g, P, x_base, opts: SolverOptions, n):
     return PHP + PEP + mu * (jnp.eye(n, dtype=H.dtype) - P), P @ (H @ x_base + g), PEP
 
 
-def reduced_rows(G_x, h_x, P, x_base):
+def reduced_rows(G_x: jax.Array, h_x: jax.Array, P: jax.Array | None, x_base: jax.Array) -> tuple[jax.Array, jax.Array]:
     """The rows ``G x ≤ h`` in ``u`` for the interior point: ``G_x P u ≤ h_x − G_x x_base``
     as they are (a short row pulls the start as little as it weighs). A row
     that the null space holds constant to rounding (``‖G_i P‖ ≤ √eps``, as
@@ -174,7 +179,9 @@ def reduced_rows(G_x, h_x, P, x_base):
     return jnp.where(held[:, None], 0.0, G), jnp.where(held, 1.0, h)
 
 
-def posed_rows(G_x, h_x, P, x_base):
+def posed_rows(
+    G_x: jax.Array, h_x: jax.Array, P: jax.Array | None, x_base: jax.Array
+) -> tuple[jax.Array, jax.Array, jax.Array]:
     """The rows ``G x ≤ h`` in ``w = x − x_base``, ``w`` in the range of ``P``:
     ``(G_x P) w ≤ h_x − G_x x_base``, each row scaled to unit 2-norm, so that a
     row nearly along the equalities (``‖G_i P‖`` small, yet moved by a long
@@ -195,7 +202,7 @@ def posed_rows(G_x, h_x, P, x_base):
     return G, jnp.where(keep, h * scale, 1.0), scale
 
 
-def relative_gap(lv, gap, sigma, x):
+def relative_gap(lv: Level, gap: jax.Array, sigma: jax.Array, x: jax.Array) -> jax.Array:
     """A gap in the level's normalised units as a fraction of ``1 + |cost|``."""
     return jax.lax.stop_gradient(jnp.abs(sigma * gap) / (1.0 + jnp.abs(level_cost(lv, x))))
 
@@ -232,7 +239,7 @@ def _certify(opts: SolverOptions, posed: _Posed, lv, sigma, x_E, x, z):
     return residual, relative_gap(lv, gap, sigma, x)
 
 
-def held_rows(G_glob, score, n):
+def held_rows(G_glob: jax.Array, score: jax.Array, n: int) -> tuple[jax.Array, jax.Array, jax.Array]:
     """The global inequality rows held for a level: up to ``n`` rows (no more can
     be independent) of the highest ``score``, zero rows where the score is 0.
     Returns ``(rows (k, n), idx (k,), chosen (k,))``, ``k = min(p, n)``."""
@@ -260,7 +267,17 @@ def _solve_qp(opts: SolverOptions, Q, q, G, h, C, d):
     )
 
 
-def solve_level_nullspace(opts: SolverOptions, lv: Level, task_rows, held, glob_ineq, glob_eq, x_prev, n, dtype):
+def solve_level_nullspace(
+    opts: SolverOptions,
+    lv: Level,
+    task_rows: Sequence[jax.Array],
+    held: tuple[jax.Array, jax.Array, jax.Array] | None,
+    glob_ineq: Sequence[Inequality],
+    glob_eq: Sequence[Equality],
+    x_prev: jax.Array,
+    n: int,
+    dtype: DTypeLike,
+) -> LevelResult:
     """Solve and certify one level (module docstring).
 
     Args:
@@ -373,7 +390,17 @@ def solve_level_nullspace(opts: SolverOptions, lv: Level, task_rows, held, glob_
     return LevelResult(x, residual, gap, valid, jax.lax.stop_gradient(z * s_E), slack, use_ref)
 
 
-def solve_level_band(opts: SolverOptions, lv: Level, task_rows, held, glob_ineq, glob_eq, x_prev, n, dtype):
+def solve_level_band(
+    opts: SolverOptions,
+    lv: Level,
+    task_rows: Sequence[jax.Array],
+    held: tuple[jax.Array, jax.Array, jax.Array] | None,
+    glob_ineq: Sequence[Inequality],
+    glob_eq: Sequence[Equality],
+    x_prev: jax.Array,
+    n: int,
+    dtype: DTypeLike,
+) -> LevelResult:
     """``method="band"``: the task rows above as ``|A_j x − A_j x_prev| ≤ band``,
     equalities to the solver as they are; certified on that QP."""
     H, g, valid = cost_matrices(lv, n, dtype)

@@ -4,6 +4,8 @@ call: batched calls of those on 7 × 7 matrices cost more in dispatch than in
 arithmetic), and the full-precision context for matrix products on GPUs."""
 
 import functools
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import jax
 import jax.numpy as jnp
@@ -102,14 +104,17 @@ def back_substitute(R: jax.Array, y: jax.Array) -> jax.Array:
     return jnp.stack(x)
 
 
-def add_diagonal(Q: jax.Array, c) -> jax.Array:
+def add_diagonal(Q: jax.Array, c: float | jax.Array) -> jax.Array:
     """``Q + c I`` (``Q`` itself when ``c`` is a Python 0)."""
     if isinstance(c, (int, float)) and c == 0:
         return Q
     return Q + c * jnp.eye(Q.shape[0], dtype=Q.dtype)
 
 
-def full_precision(fn):
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def full_precision(fn: _F) -> _F:
     """Trace ``fn`` with every matrix product at full float32/float64 precision: on
     GPUs jax's default lets float32 products run in reduced-precision tensor-core
     formats, which wrecks the small, ill-conditioned systems of a QP (measured on

@@ -349,10 +349,10 @@ def _pad_problems(Q, q, G, h, p_pad: int, B_pad: int):
 
 
 def solve_batched(
-    Q,
-    q,
-    G,
-    h,
+    Q: jax.Array,
+    q: jax.Array,
+    G: jax.Array,
+    h: jax.Array,
     iterations: int,
     *,
     block: int | None = None,
@@ -445,10 +445,10 @@ def _solver(iterations: int, block: int, num_warps: int, interpret: bool | None)
 
 
 def solve(
-    Q,
-    q,
-    G,
-    h,
+    Q: jax.Array,
+    q: jax.Array,
+    G: jax.Array,
+    h: jax.Array,
     iterations: int,
     *,
     block: int | None = None,

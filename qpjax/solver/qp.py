@@ -234,12 +234,12 @@ _solve_ipm.defvjp(_solve_ipm_fwd, _solve_ipm_bwd)
 
 
 def solve_qp(
-    Q,
-    q,
-    G,
-    h,
-    C,
-    d,
+    Q: jax.Array,
+    q: jax.Array,
+    G: jax.Array,
+    h: jax.Array,
+    C: jax.Array,
+    d: jax.Array,
     *,
     iterations: int,
     tolerance: float | None,
@@ -271,7 +271,9 @@ def solve_qp(
     return _solve_ineq(Q, q, G, h, C, d, iterations, tolerance, 1e-8 if kappa is None else kappa)
 
 
-def kkt_residual(Q, q, G, h, C, d, sol: QPSolution) -> jax.Array:
+def kkt_residual(
+    Q: jax.Array, q: jax.Array, G: jax.Array, h: jax.Array, C: jax.Array, d: jax.Array, sol: QPSolution
+) -> jax.Array:
     """Largest relative KKT residual of ``sol``, row by row: every component of
     stationarity, every inequality and equality row and every complementarity
     product is measured against the size of the data it involves itself, so a
@@ -298,13 +300,21 @@ def kkt_residual(Q, q, G, h, C, d, sol: QPSolution) -> jax.Array:
     return jnp.max(jnp.stack([r_stat, r_ineq, r_eq, r_comp]))
 
 
-def row_violation(G, h, x) -> jax.Array:
+def row_violation(G: jax.Array, h: jax.Array, x: jax.Array) -> jax.Array:
     """Largest relative violation ``max(G_i x − h_i, 0) / (1 + |h_i| + (|G||x|)_i)``
     of the rows ``G x ≤ h`` (0 for no rows)."""
     return jnp.max(jnp.maximum(G @ x - h, 0.0) / (1.0 + jnp.abs(h) + jnp.abs(G) @ jnp.abs(x)), initial=0.0)
 
 
-def duality_gap(Q, q, G, h, sol: QPSolution, proximal=0.0, factor: jax.Array | None = None) -> jax.Array:
+def duality_gap(
+    Q: jax.Array,
+    q: jax.Array,
+    G: jax.Array,
+    h: jax.Array,
+    sol: QPSolution,
+    proximal: float = 0.0,
+    factor: jax.Array | None = None,
+) -> jax.Array:
     """An upper bound on ``f(x) − f*`` for the QP without equalities,
     ``f(x) = ½xᵀQx + qᵀx``, ``Q ≻ 0``, at a feasible ``x``: the Lagrangian
     duality gap for a dual ``z ≥ 0``,
