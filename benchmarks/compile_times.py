@@ -1,24 +1,32 @@
-"""Compile time of the level solve: tracing and XLA compilation, measured apart.
+"""Compile time of the controllers beside ``mjx.step`` of the same model:
+tracing, lowering and XLA compilation, measured apart.
 
-Rows: the null-space decomposition of :mod:`qpjax.solver.nullspace` alone, at
-the stack sizes the Panda controllers freeze (``r`` rows of ``n = 7``:
-one 6-row pose level, two levels, a level plus its frozen active rows, the
-largest 3-level stack), and the Panda controllers of ``benchmarks/peers.py``
+Rows: ``jit(vmap(mjx.step))`` of the Panda (the controllers' device model, batch
+1024), the Panda controllers of ``benchmarks/peers.py``
 (``jit(vmap(controller.solve))`` at batch 1024, float32; with ``--grad`` also
-the gradient of a scalar of the command through the whole hierarchy).
-First-call times on a fresh function: nothing is cached between rows.
+the gradient of a scalar of the command through the whole hierarchy), and the
+null-space decomposition of :mod:`qpjax.solver.nullspace` alone at the stack
+sizes the Panda controllers freeze. Columns: ``trace`` (Python to jaxpr),
+``lower`` (jaxpr to StableHLO), ``compile`` (XLA), their total and its ratio to
+``mjx.step``'s, and the jaxpr's equation count (nested ones included). With
+``--breakdown`` XLA compiles each controller again at backend optimisation
+level 0: what that takes is XLA's HLO passes and unoptimised code generation,
+the rest of ``compile`` is LLVM's optimisation. Every row is a fresh function
+and JAX's persistent compilation cache is off for the run.
 
-    python -m benchmarks.compile_times [--grad]
+    python -m benchmarks.compile_times [--grad] [--breakdown] [--levels 2L 3L]
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from mujoco import mjx
 
 from benchmarks.common import environment, markdown_table, save
 from qpjax.scenarios import panda_controller, panda_inputs
@@ -28,14 +36,42 @@ B = 1024
 STACKS = [(6, 7), (12, 7), (13, 7), (20, 7), (27, 7)]
 
 
-def lower_and_compile(fn, *args) -> dict:
-    """Seconds to trace (``lower``) and to compile a fresh ``jax.jit(fn)``."""
+def _equations(jaxpr) -> int:
+    """Equations of ``jaxpr`` and of every jaxpr nested in its equations' params."""
+    count = 0
+    for eqn in jaxpr.eqns:
+        count += 1
+        for p in eqn.params.values():
+            for q in p if isinstance(p, (tuple, list)) else (p,):
+                inner = getattr(q, "jaxpr", q)
+                if hasattr(inner, "eqns"):
+                    count += _equations(inner)
+    return count
+
+
+def lower_and_compile(fn, *args, breakdown: bool = False) -> dict:
+    """Seconds to trace, lower and compile a fresh ``jax.jit(fn)``; with
+    ``breakdown``, also to compile it at XLA backend optimisation level 0."""
     t0 = time.perf_counter()
-    lowered = jax.jit(fn).lower(*args)
+    traced = jax.jit(fn).trace(*args)
     t1 = time.perf_counter()
-    lowered.compile()
+    lowered = traced.lower()
     t2 = time.perf_counter()
-    return {"trace_s": t1 - t0, "compile_s": t2 - t1, "total_s": t2 - t0}
+    lowered.compile()
+    t3 = time.perf_counter()
+    row = {
+        "trace_s": t1 - t0,
+        "lower_s": t2 - t1,
+        "compile_s": t3 - t2,
+        "total_s": t3 - t0,
+        "equations": _equations(traced.jaxpr.jaxpr),
+    }
+    if breakdown:
+        t = time.perf_counter()
+        lowered.compile(compiler_options={"xla_backend_optimization_level": 0})
+        row["compile_o0_s"] = time.perf_counter() - t
+        row["llvm_optimisation_s"] = row["compile_s"] - row["compile_o0_s"]
+    return row
 
 
 def decompose_rows() -> list[dict]:
@@ -49,12 +85,24 @@ def decompose_rows() -> list[dict]:
     return rows
 
 
-def controller_rows(grad: bool) -> list[dict]:
+def mjx_step_row() -> dict:
+    _, c = panda_controller("1L")
+    _, data = panda_inputs(c, B)
+    step = jax.vmap(mjx.step, in_axes=(None, 0))
+    row = {"what": f"mjx.step Panda, batch {B}", **lower_and_compile(step, c.mjx_model, data)}
+    print(row, flush=True)
+    return row
+
+
+def controller_rows(levels_list, grad: bool, breakdown: bool) -> list[dict]:
     rows = []
-    for levels in ("1L", "2L", "3L", "2L-torque"):
+    for levels in levels_list:
         _, c = panda_controller(levels)
         params, data = panda_inputs(c, B)
-        row = {"what": f"Panda {levels}, batch {B}", **lower_and_compile(jax.vmap(c.solve), params, data)}
+        row = {
+            "what": f"Panda {levels}, batch {B}",
+            **lower_and_compile(jax.vmap(c.solve), params, data, breakdown=breakdown),
+        }
         print(row, flush=True)
         rows.append(row)
         if grad:
@@ -69,25 +117,36 @@ def controller_rows(grad: bool) -> list[dict]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--grad", action="store_true", help="also the controllers' gradients")
+    ap.add_argument("--breakdown", action="store_true", help="also XLA at optimisation level 0 (LLVM's share)")
+    ap.add_argument("--levels", nargs="+", default=["1L", "2L", "3L", "2L-torque"], help="Panda controllers")
     args = ap.parse_args(argv)
-    rows = decompose_rows() + controller_rows(args.grad)
+    jax.config.update("jax_enable_compilation_cache", False)  # fresh compiles, not the persistent cache's
+    jax.jit(lambda x: x + 1).lower(1.0).compile()  # XLA's one-off start-up, charged to no row
+    step = mjx_step_row()
+    rows = [step] + controller_rows(args.levels, args.grad, args.breakdown) + decompose_rows()
+    for r in rows:
+        r["vs_mjx_step"] = r["total_s"] / step["total_s"]
     env = environment()
     lines = [
         "# Compile times",
         "",
-        f"{env['device']} ({env['cpu_count']} cores), {env['date']}; `python -m benchmarks.compile_times"
-        f"{' --grad' if args.grad else ''}`. Seconds on a fresh function; float32.",
+        f"{env['device']} ({env['cpu_count']} cores), {env['date']}; `python -m benchmarks.compile_times "
+        f"{' '.join(argv if argv is not None else sys.argv[1:])}`. Seconds on a fresh function (no persistent "
+        "cache); float32.",
         "",
     ]
-    lines += markdown_table(
-        rows,
-        [
-            ("what", "what", "s"),
-            ("trace s", "trace_s", ".2f"),
-            ("compile s", "compile_s", ".2f"),
-            ("total s", "total_s", ".2f"),
-        ],
-    )
+    columns = [
+        ("what", "what", "s"),
+        ("trace s", "trace_s", ".2f"),
+        ("lower s", "lower_s", ".2f"),
+        ("compile s", "compile_s", ".2f"),
+        ("total s", "total_s", ".2f"),
+        ("× mjx.step", "vs_mjx_step", ".2f"),
+        ("jaxpr equations", "equations", "d"),
+    ]
+    if args.breakdown:
+        columns += [("XLA at O0 s", "compile_o0_s", ".2f"), ("LLVM optimisation s", "llvm_optimisation_s", ".2f")]
+    lines += markdown_table(rows, columns)
     save("compile_times", {"environment": env, "rows": rows}, "\n".join(lines) + "\n")
     return 0
 

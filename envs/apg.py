@@ -135,7 +135,7 @@ def train(
     curve, t0 = [], time.perf_counter()
     bar = None
     if progress:
-        from tqdm import tqdm
+        from tqdm import tqdm  # the rl extra: only where a progress bar is asked for
 
         bar = tqdm(total=iterations * num_envs * horizon, desc=label or f"APG {env_name}", unit="step")
 

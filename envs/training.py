@@ -139,7 +139,7 @@ def train(
     policy together: brax's PPO splits the envs over every process's devices and
     averages the gradients over all of them.
     """
-    from brax.training.agents.ppo.train import train as ppo_train
+    from brax.training.agents.ppo.train import train as ppo_train  # the rl extra, heavy: at the call
 
     cfg = dict(CONFIGS[config])
     if timesteps is not None:
@@ -151,7 +151,7 @@ def train(
     t0 = time.perf_counter()
     bar = None
     if progress:
-        from tqdm import tqdm
+        from tqdm import tqdm  # the rl extra: only where a progress bar is asked for
 
         bar = tqdm(total=cfg["num_timesteps"], desc=label or env_name, unit="step", leave=True)
 

@@ -48,6 +48,7 @@ def _batch(model, c, seed):
     return q, qd, p, data
 
 
+@pytest.mark.slow
 def test_no_solved_command_beyond_a_limit_in_its_own_units(arm):
     model, c = arm
     q, qd, p, data = _batch(model, c, seed=0)
@@ -68,6 +69,7 @@ def test_no_solved_command_beyond_a_limit_in_its_own_units(arm):
     assert np.all(tau <= hi + margin) and np.all(tau >= lo - margin)
 
 
+@pytest.mark.slow
 def test_a_level_beyond_a_limit_is_not_solved_and_the_level_above_is_sent(arm):
     """The solver's answers replaced by hand: level 1 beyond the velocity limit
     gives PARTIAL with level 0's answer; level 0 beyond it gives NO_SOLUTION and

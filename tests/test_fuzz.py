@@ -12,7 +12,7 @@ from qpjax.testing.fuzz import CLASSES, STRUCTURES, check, draw, judge, terms
 from qpjax.testing.textbook import level_optimum, textbook_hierarchy
 
 
-@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("dtype", [np.float32, pytest.param(np.float64, marks=pytest.mark.slow)])
 def test_seeded_fuzz_never_claims_a_wrong_answer(dtype):
     rng = np.random.default_rng(2026)
     structure = STRUCTURES[1]  # 6 variables, 2 levels, an equality, a level-local row

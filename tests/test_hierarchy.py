@@ -287,7 +287,8 @@ def _fd_check(fun, args, eps=1e-4, rtol=0.05):
         assert abs(fd - an) <= rtol * max(abs(fd), 1e-3), (li, fd, an)
 
 
-@pytest.mark.parametrize("method", ["nullspace", pytest.param("band", marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["nullspace", "band"])
 def test_gradients_match_finite_differences(method):
     rng = np.random.default_rng(7)
     n = 5

@@ -60,6 +60,7 @@ def test_values_that_are_no_params_raise_where_known(arm):
             c.solve(dict(p, **{name: p[name]._replace(**change)}), d)
 
 
+@pytest.mark.slow
 def test_traced_values_that_are_no_params_leave_their_level_unsolved(arm):
     """The same values under jit: the element is invalid, its level (1) not solved."""
     _, c, p, d = arm
@@ -80,6 +81,7 @@ def test_a_per_joint_param_of_the_wrong_length_is_a_shape_error(arm):
             solve(wrong, d)
 
 
+@pytest.mark.slow
 def test_float64_without_x64_warns_once_and_x64_after_build_works(python_process):
     """In a fresh process (the suite runs with x64 on): float64 params without x64
     give one warning, not one per array; enabling x64 after the build works (the
@@ -87,16 +89,17 @@ def test_float64_without_x64_warns_once_and_x64_after_build_works(python_process
     code = (
         "import warnings, qpjax, jax, numpy as np\n"
         "from qpjax import tasks\n"
-        "b = qpjax.KinematicTreeController(qpjax.models.panda(), dt=0.01)\n"
-        "b.add_task('reach', tasks.BodyPoseTask('tcp')); b.add_task('p', tasks.JointPositionTask(), priority=1)\n"
+        "b = qpjax.KinematicTreeController(qpjax.models.load('arm3'), dt=0.01)\n"
+        "b.add_task('reach', tasks.BodyPositionTask('tip')); b.add_task('p', tasks.JointPositionTask(), priority=1)\n"
         "c = b.build()\n"
+        "solve = jax.jit(c.solve)\n"
         "with warnings.catch_warnings(record=True) as w:\n"
         "    warnings.simplefilter('always')\n"
         "    p = c.init_params(np.float64)\n"
         "print('warnings', len(w), 'x64' in str(w[0].message) if w else None)\n"
-        "print('status32', int(c.solve(p, c.make_data()).status))\n"
+        "print('status32', int(solve(p, c.make_data()).status))\n"
         "jax.config.update('jax_enable_x64', True)\n"
-        "cmd = c.solve(c.init_params(np.float64), c.make_data(np.asarray(c.model.qpos0)))\n"
+        "cmd = solve(c.init_params(np.float64), c.make_data(np.asarray(c.model.qpos0)))\n"
         "print('status64', int(cmd.status), cmd.joint_velocity.dtype)\n"
     )
     out = python_process(code)

@@ -116,6 +116,7 @@ def test_gradient_matches_finite_differences():
         assert np.linalg.norm(g - fd) <= 1e-4 * (1.0 + np.linalg.norm(fd)), (k, g, fd)
 
 
+@pytest.mark.slow
 def test_backends_agree_on_a_hierarchy():
     """The same 2-level hierarchy with bounds, solved with each backend."""
     rng = np.random.default_rng(6)

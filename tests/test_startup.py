@@ -15,6 +15,7 @@ def _run(code):
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not _startup._jaxlib_knows_flag(), reason="this jaxlib has no fusion-emitter flag")
 def test_late_import_after_jax_started_warns_once():
     out = _run("import jax; jax.devices(); import qpjax; import qpjax.demo")
@@ -22,6 +23,7 @@ def test_late_import_after_jax_started_warns_once():
     assert out.stderr.count("jax started its backends before qpjax was imported") == 1
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not _startup._jaxlib_knows_flag(), reason="this jaxlib has no fusion-emitter flag")
 def test_late_import_warns_again_at_the_first_solve_only():
     code = (
@@ -69,6 +71,7 @@ def test_import_prints_nothing_when_warp_is_absent():
     assert "Failed to import" not in out.stderr
 
 
+@pytest.mark.slow
 def test_compilation_cache_is_on_in_its_directory_and_can_be_turned_off(tmp_path):
     """A compiled program lands in ``$QPJAX_CACHE_DIR`` (a second run loads it);
     ``QPJAX_COMPILATION_CACHE=0`` writes nothing."""

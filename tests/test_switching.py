@@ -77,6 +77,7 @@ def test_switching_equals_rebuilding_with_one_compilation(dtype):
     assert len(traces) == 1  # one trace, one compilation for every combination
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_a_lowest_level_of_zero_weight_or_zero_rows_equals_its_absence(dtype):
     """Solver level, random 2-level hierarchies with active bounds: level 1 with
