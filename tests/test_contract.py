@@ -222,3 +222,29 @@ def test_every_exported_element_has_a_contract_case():
     }
     assert len(found) > 20
     assert not found - {c[1] for c in CASES}, f"no contract case for {sorted(found - {c[1] for c in CASES})}"
+
+
+def test_every_element_class_is_exported():
+    """Every public concrete task and constraint class defined in the package's
+    modules (found through the bases' subclasses) is exported, so that the walk
+    above finds it: defining the class is the only registration."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    from qpjax import constraints, tasks
+
+    def subclasses(cls):
+        for sub in cls.__subclasses__():
+            yield sub
+            yield from subclasses(sub)
+
+    missing = []
+    for package, base in ((tasks, tasks.Task), (constraints, constraints.Constraint)):
+        for info in pkgutil.iter_modules(package.__path__):
+            importlib.import_module(f"{package.__name__}.{info.name}")
+        for cls in set(subclasses(base)):
+            public = not cls.__name__.startswith("_") and cls.__module__.startswith(package.__name__ + ".")
+            if public and not inspect.isabstract(cls) and cls.__name__ not in package.__all__:
+                missing.append(f"{cls.__module__}.{cls.__name__}")
+    assert not missing, f"defined but not exported from qpjax.tasks / qpjax.constraints: {missing}"

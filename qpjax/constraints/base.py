@@ -49,7 +49,8 @@ class Constraint(abc.ABC):
       for, which the controller checks on the command in its own units.
 
     ``tests/test_contract.py`` finds every subclass exported by
-    :mod:`qpjax.constraints` and needs an entry for it.
+    :mod:`qpjax.constraints` and needs a case for it (it fails, naming the
+    class, for a public subclass not exported or without a case).
     """
 
     variables: tuple[str, ...] = (JOINT_VELOCITY,)

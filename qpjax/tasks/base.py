@@ -44,7 +44,9 @@ class Task(abc.ABC):
 
     ``tests/test_contract.py`` finds every subclass exported by
     :mod:`qpjax.tasks` and checks it against finite differences and C MuJoCo;
-    a new task needs an entry there (it fails, naming the class, without one).
+    a new task is exported from :mod:`qpjax.tasks` and needs a case there (the
+    test fails, naming the class, for a public subclass not exported or
+    without a case).
     """
 
     variables: tuple[str, ...] = (JOINT_VELOCITY,)
