@@ -15,6 +15,11 @@ controlled joints, everything the tasks and constraints need:
   (armature included), ``bias (nc,)``: ``qfrc_bias`` (gravity, Coriolis,
   centrifugal) of the controlled joints;
 * ``q (nc,)``, ``qdot (nc,)`` of the controlled joints.
+
+A controller without dynamics whose frames hang on hinge and slide joints only
+(arms as they come) takes :func:`chain_kinematics` instead: the same poses and
+Jacobians along the frames' chains, in a small fraction of the operations
+(``docs/performance.md``).
 """
 
 import copy
@@ -233,7 +238,11 @@ def compute(
     qpos_idx: tuple[int, ...],
     need_dynamics: bool = True,
 ) -> Kinematics:
-    """See the module docstring. ``frames``, ``dofs``, ``qpos_idx`` are static."""
+    """See the module docstring. ``frames``, ``dofs``, ``qpos_idx`` are static.
+    Without dynamics, frames whose chains hold hinge and slide joints only take
+    :func:`chain_kinematics` (the frames asked for, nothing else of the model)."""
+    if not need_dynamics and chains_are_hinges_and_slides(m, frames):
+        return chain_kinematics(m, d, frames, dofs, qpos_idx)
     d = _stages(m, d) if need_dynamics else mjx.com_pos(m, mjx.kinematics(m, d))
     dofs = np.asarray(dofs)
     pos, rot, jac = [], [], []
@@ -263,6 +272,121 @@ def compute(
     )
     # in the dtype of the state (MJX may compute in the model's float64 under x64)
     return jax.tree.map(lambda a: a.astype(d.qpos.dtype), kin)
+
+
+def _chain(m: mjx.Model | mujoco.MjModel, frames: tuple[Frame, ...]) -> list[int]:
+    """The bodies from the world to every frame's body, in tree order (a body's
+    id is above its parent's)."""
+    parent = np.asarray(m.body_parentid)
+    bodies = set()
+    for f in frames:
+        b = int(f.body)
+        while b != 0:
+            bodies.add(b)
+            b = int(parent[b])
+    return sorted(bodies)
+
+
+def chains_are_hinges_and_slides(m: mjx.Model | mujoco.MjModel, frames: tuple[Frame, ...]) -> bool:
+    """Whether every body on the frames' chains is moved by hinge and slide
+    joints only (no free or ball joint, no mocap body): what
+    :func:`chain_kinematics` computes."""
+    jnt_type, jnt_body = np.asarray(m.jnt_type), np.asarray(m.jnt_bodyid)
+    mocap = np.asarray(m.body_mocapid)
+    allowed = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+    for b in _chain(m, frames):
+        if mocap[b] >= 0 or any(int(t) not in allowed for t in jnt_type[jnt_body == b]):
+            return False
+    return True
+
+
+def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(q, np.float64))
+    return R.reshape(3, 3)
+
+
+def _axis_rotation(axis: np.ndarray, angle: jax.Array) -> jax.Array:
+    """``exp(angle [axis]×)`` for a unit ``axis`` (static) by Rodrigues' formula."""
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    K = jnp.asarray(K, angle.dtype)
+    return jnp.eye(3, dtype=angle.dtype) + jnp.sin(angle) * K + (1.0 - jnp.cos(angle)) * (K @ K)
+
+
+def chain_kinematics(
+    m: mjx.Model | mujoco.MjModel,
+    d: mjx.Data,
+    frames: tuple[Frame, ...],
+    dofs: tuple[int, ...],
+    qpos_idx: tuple[int, ...],
+) -> Kinematics:
+    """Frame poses and Jacobians of a hinge-and-slide tree, computed along the
+    frames' chains only, as ``mj_kinematics`` and ``mj_jac`` define them: a body
+    at ``x_p + R_p b``, ``R_p R(b_quat)`` from its parent; each of its joints,
+    in order, with world axis ``a = R a_j`` and anchor ``c = x + R p_j`` taken
+    before it acts, turns the body about ``c`` by ``q − q0`` (hinge) or moves it
+    along ``a`` by ``q − q0`` (slide); a frame at point ``p`` has the column
+    ``[a × (p − c); a]`` (hinge) or ``[a; 0]`` (slide) for each joint on its
+    chain, zero for the others. ``M`` and ``bias`` are zeros (no dynamics)."""
+    dtype = d.qpos.dtype
+    const = lambda a: jnp.asarray(np.asarray(a, np.float64), dtype)
+    qpos, qpos0 = d.qpos, np.asarray(m.qpos0)
+    body_pos, body_quat = np.asarray(m.body_pos), np.asarray(m.body_quat)
+    jnt_adr, jnt_num = np.asarray(m.body_jntadr), np.asarray(m.body_jntnum)
+    jnt_type, jnt_axis, jnt_pos = np.asarray(m.jnt_type), np.asarray(m.jnt_axis), np.asarray(m.jnt_pos)
+    jnt_qpos, jnt_dof = np.asarray(m.jnt_qposadr), np.asarray(m.jnt_dofadr)
+    parent = np.asarray(m.body_parentid)
+    column = {int(v): i for i, v in enumerate(dofs)}  # model dof -> controlled column
+    hinge = int(mujoco.mjtJoint.mjJNT_HINGE)
+    xpos = {0: jnp.zeros(3, dtype)}
+    xrot = {0: jnp.eye(3, dtype=dtype)}
+    axes = {}  # body -> [(column, kind, world axis, anchor)] of its own joints
+    for b in _chain(m, frames):
+        p = int(parent[b])
+        x = xpos[p] + xrot[p] @ const(body_pos[b])
+        R = xrot[p] @ const(_quat_to_matrix(body_quat[b]))
+        axes[b] = []
+        for j in range(int(jnt_adr[b]), int(jnt_adr[b]) + int(jnt_num[b])):
+            a = R @ const(jnt_axis[j])
+            c = x + R @ const(jnt_pos[j])
+            dq = qpos[int(jnt_qpos[j])] - const(qpos0[int(jnt_qpos[j])])
+            if int(jnt_type[j]) == hinge:
+                R = R @ _axis_rotation(np.asarray(jnt_axis[j], np.float64), dq)
+                x = c - R @ const(jnt_pos[j])
+            else:
+                x = x + a * dq
+            if int(jnt_dof[j]) in column:
+                axes[b].append((column[int(jnt_dof[j])], int(jnt_type[j]) == hinge, a, c))
+        xpos[b], xrot[b] = x, R
+    nc = len(dofs)
+    pos, rot, jac = [], [], []
+    for f in frames:
+        if f.kind == "site":
+            p = xpos[f.body] + xrot[f.body] @ const(np.asarray(m.site_pos)[f.id])
+            R = xrot[f.body] @ const(_quat_to_matrix(np.asarray(m.site_quat)[f.id]))
+        else:
+            p, R = xpos[f.id], xrot[f.id]
+        cols = [jnp.zeros(6, dtype)] * nc
+        b = int(f.body)
+        while b != 0:
+            for i, is_hinge, a, c in axes[b]:
+                cols[i] = (
+                    jnp.concatenate([jnp.cross(a, p - c), a]) if is_hinge else jnp.concatenate([a, jnp.zeros(3, dtype)])
+                )
+            b = int(parent[b])
+        pos.append(p)
+        rot.append(R)
+        jac.append(jnp.stack(cols, axis=1) if nc else jnp.zeros((6, 0), dtype))
+    stack = lambda xs, shape: jnp.stack(xs) if xs else jnp.zeros((0,) + shape, dtype)
+    return Kinematics(
+        stack(pos, (3,)),
+        stack(rot, (3, 3)),
+        stack(jac, (6, nc)),
+        jnp.zeros((nc, nc), dtype),
+        jnp.zeros((nc,), dtype),
+        qpos[np.asarray(qpos_idx)],
+        d.qvel[np.asarray(dofs)],
+    )
 
 
 class VehicleKinematics(NamedTuple):

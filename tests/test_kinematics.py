@@ -167,3 +167,76 @@ def test_branched_tree_jacobians_match_mujoco_c():
             np.testing.assert_allclose(kin.jac[i], J[:, dofs], atol=1e-9, err_msg=f"frame {i}, joints {joints}")
     left = kinematics.ancestor_dofs(m, frames[0].body)
     assert left.tolist() == [True] * 6 + [True, True, False, False]
+
+
+CHAINS = """
+<mujoco>
+  <worldbody>
+    <body name="base" pos="0.1 -0.2 0.3" quat="0.9 0.1 0.3 -0.2">
+      <body name="l1" pos=".2 0 .1" euler="10 20 30">
+        <joint name="a" axis="0 1 0" pos="0.05 0 0.02"/>
+        <joint name="b" type="slide" axis="1 1 0" ref="0.2"/>
+        <joint name="c" axis="1 0 1" pos="0 0.03 0"/>
+        <geom type="capsule" fromto="0 0 0 .3 0 0" size=".03"/>
+        <body name="l2" pos=".3 0 0">
+          <joint name="d" axis="0 0 1" ref="0.4"/>
+          <geom type="capsule" fromto="0 0 0 .25 0 0" size=".03"/>
+          <site name="tip" pos=".25 .02 0" euler="5 -40 15"/>
+        </body>
+      </body>
+      <body name="side" pos="0 .3 0">
+        <joint name="e" type="slide" axis="0 0 1"/>
+        <geom type="sphere" size=".05"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+@pytest.mark.parametrize(
+    "model, names",
+    [
+        (lambda: qpjax.models.panda(), ("link3", "hand", "tcp", "link7")),
+        (lambda: qpjax.models.load("servo_arm"), None),
+        (lambda: mujoco.MjModel.from_xml_string(CHAINS), ("tip", "l1", "side", "base")),
+    ],
+    ids=["panda", "servo_arm", "multi-joint-bodies"],
+)
+def test_chain_kinematics_match_mujoco_c(model, names):
+    """:func:`qpjax.kinematics.chain_kinematics` (the velocity controllers' path:
+    hinge and slide chains, no dynamics): poses and Jacobians of bodies and sites
+    against C's ``mj_kinematics`` / ``mj_jac``, on random configurations, over all
+    joints and over a subset (other columns left out), joint ``ref`` offsets and
+    bodies with several joints included."""
+    m = model()
+    if names is None:  # every site and the last body of the model
+        names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, i) for i in range(m.nsite)]
+        names.append(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.nbody - 1))
+    frames = tuple(kinematics.frame(m, f) for f in names)
+    assert kinematics.chains_are_hinges_and_slides(m, frames)
+    mm = kinematics.put_model(kinematics.controller_model(m))  # the controller's device model
+    rng = np.random.default_rng(5)
+    joints = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)]
+    for subset in (None, joints[::2]):
+        dofs, qpos_idx = kinematics.joint_dofs(m, subset)
+        fn = jax.jit(
+            lambda q: kinematics.chain_kinematics(
+                mm, mjx.make_data(mm).replace(qpos=q), frames, tuple(dofs), tuple(qpos_idx)
+            )
+        )
+        for _ in range(3):
+            qpos = m.qpos0 + rng.uniform(-1.5, 1.5, size=m.nq)
+            kin = fn(qpos)
+            ref, _, _ = _c_reference(m, qpos, np.zeros(m.nv), frames)
+            for i, (p, R, J) in enumerate(ref):
+                np.testing.assert_allclose(kin.pos[i], p, atol=1e-9, err_msg=names[i])
+                np.testing.assert_allclose(kin.rot[i], R, atol=1e-9, err_msg=names[i])
+                np.testing.assert_allclose(kin.jac[i], J[:, dofs], atol=1e-9, err_msg=names[i])
+
+
+def test_a_free_or_ball_joint_takes_mjx_kinematics():
+    m = mujoco.MjModel.from_xml_string(BRANCHED)
+    assert not kinematics.chains_are_hinges_and_slides(m, (kinematics.frame(m, "left"),))
+    arm = qpjax.models.arm3()
+    assert kinematics.chains_are_hinges_and_slides(arm, (kinematics.frame(arm, "tip"),))
