@@ -86,8 +86,7 @@ def summarize(runs: list[dict]) -> dict:
         if not rs:
             continue
         steps = [r["steps_to_90"] for r in rs]
-        held = [held_from(r["curve"]) for r in rs]
-        held_steps = [h["step"] if h is not None else None for h in held]
+        held_steps = [r["steps_to_90_held"] for r in rs]
         wall = [r["wall_s_to_90"] if r["steps_to_90"] is not None else None for r in rs]
         final = [r["final_success"] for r in rs]
         s_mean, s_min, s_max = stats(steps)
@@ -107,6 +106,6 @@ def summarize(runs: list[dict]) -> dict:
             "steps_to_90_held_mean": h_mean,
             "steps_to_90_held_min": None if h_min is None else int(h_min),
             "steps_to_90_held_max": None if h_max is None else int(h_max),
-            "not_held": sum(h is None for h in held),
+            "not_held": sum(v is None for v in held_steps),
         }
     return out

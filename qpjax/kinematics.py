@@ -307,7 +307,8 @@ def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def _axis_rotation(axis: np.ndarray, angle: jax.Array) -> jax.Array:
-    """``exp(angle [axis]×)`` for a unit ``axis`` (static) by Rodrigues' formula."""
+    """``exp(angle [axis]×)`` for a unit ``axis`` (static) by Rodrigues' formula;
+    ``[axis]×`` in NumPy, a constant of the trace (``rotation.skew`` would stage it)."""
     K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
     K = jnp.asarray(K, angle.dtype)
     return jnp.eye(3, dtype=angle.dtype) + jnp.sin(angle) * K + (1.0 - jnp.cos(angle)) * (K @ K)

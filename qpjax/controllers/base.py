@@ -236,7 +236,7 @@ class BuiltController:
                 f"frame {name!r} is not used by this controller's tasks or constraints; "
                 f"its frames: {', '.join(self.ctx.frames)}"
             )
-        return list(self.ctx.frames).index(name)
+        return self.ctx.frame_index(name)
 
     @property
     def mjx_model(self) -> mjx.Model:
