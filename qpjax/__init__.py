@@ -14,7 +14,7 @@ _ensure_headless_gl()  # before mujoco is imported
 _import_mjx_quietly()
 _enable_compilation_cache()
 
-from qpjax import constraints, errors, models, rotation, sharding, tasks  # noqa: E402
+from qpjax import constraints, distance, errors, models, rotation, sharding, tasks  # noqa: E402
 from qpjax.controllers import AUVCommand, AUVController, KinematicTreeCommand, KinematicTreeController  # noqa: E402
 from qpjax.errors import QpjaxError  # noqa: E402
 from qpjax.solver import (  # noqa: E402
@@ -36,6 +36,7 @@ __all__ = [
     "KinematicTreeCommand",
     "KinematicTreeController",
     "constraints",
+    "distance",
     "errors",
     "models",
     "rotation",

@@ -29,6 +29,18 @@ class FrameRegistry:
             self.frames[name] = kinematics.frame(self.model, name)
         return list(self.frames).index(name)
 
+    def body_frame_index(self, body: int) -> int:
+        """Index of body ``body``'s frame (by id; the world for 0), as
+        :meth:`frame_index` gives it; an unnamed body registers as ``"body <id>"``."""
+        if body == 0:
+            return self.frame_index("world")
+        name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, body)
+        if name:
+            return self.frame_index(name)
+        key = f"body {body}"
+        self.frames.setdefault(key, Frame("body", body, body))
+        return list(self.frames).index(key)
+
     def frame(self, name: str) -> int:
         """Deprecated name of :meth:`frame_index` (``kinematics.frame`` returns a ``Frame``)."""
         warnings.warn("ctx.frame(name) is now ctx.frame_index(name)", DeprecationWarning, stacklevel=2)

@@ -300,7 +300,8 @@ def chains_are_hinges_and_slides(m: mjx.Model | mujoco.MjModel, frames: tuple[Fr
     return True
 
 
-def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
+def quaternion_matrix(q: np.ndarray) -> np.ndarray:
+    """``(3, 3)`` NumPy rotation of a model quaternion ``[w, x, y, z]`` (static: a constant of the trace)."""
     R = np.zeros(9)
     mujoco.mju_quat2Mat(R, np.asarray(q, np.float64))
     return R.reshape(3, 3)
@@ -345,7 +346,7 @@ def chain_kinematics(
     for b in _chain(m, frames):
         p = int(parent[b])
         x = xpos[p] + xrot[p] @ const(body_pos[b])
-        R = xrot[p] @ const(_quat_to_matrix(body_quat[b]))
+        R = xrot[p] @ const(quaternion_matrix(body_quat[b]))
         axes[b] = []
         for j in range(int(jnt_adr[b]), int(jnt_adr[b]) + int(jnt_num[b])):
             a = R @ const(jnt_axis[j])
@@ -364,7 +365,7 @@ def chain_kinematics(
     for f in frames:
         if f.kind == "site":
             p = xpos[f.body] + xrot[f.body] @ const(np.asarray(m.site_pos)[f.id])
-            R = xrot[f.body] @ const(_quat_to_matrix(np.asarray(m.site_quat)[f.id]))
+            R = xrot[f.body] @ const(quaternion_matrix(np.asarray(m.site_quat)[f.id]))
         else:
             p, R = xpos[f.id], xrot[f.id]
         cols = [jnp.zeros(6, dtype)] * nc

@@ -78,6 +78,18 @@ def _two_sided(rows):
     return lambda m, q: np.vstack([rows(m, q), -rows(m, q)])
 
 
+def _distance_rows(m, q, pairs=((2, 0),)):
+    """``(p, nv)`` ``−∂d/∂q`` of each geom pair's ``mj_geomDistance`` (central differences)."""
+    d = mujoco.MjData(m)
+
+    def dist(qq):
+        d.qpos[:] = qq
+        mujoco.mj_kinematics(m, d)
+        return np.array([mujoco.mj_geomDistance(m, d, a, b, 10.0, None) for a, b in pairs])
+
+    return -np.column_stack([(dist(q + EPS * e) - dist(q - EPS * e)) / (2 * EPS) for e in np.eye(m.nq)])
+
+
 def _thrusters(m, q):
     return np.eye(m.nu)
 
@@ -101,6 +113,14 @@ ARM = [
     ("JointAccelerationConstraint", lambda: C.JointAccelerationConstraint(), "constraint", V, _two_sided(_joints)),
     ("JointForceConstraint", lambda: C.JointForceConstraint(), "constraint", F, _two_sided(_joints)),
     ("BodyVelocityConstraint", lambda: C.BodyVelocityConstraint("tip"), "constraint", V, _two_sided(_twist)),
+    # the forearm (geom 2) and the upright link1 (geom 0)
+    (
+        "CollisionAvoidanceConstraint",
+        lambda: C.CollisionAvoidanceConstraint(("link3", "link1")),
+        "constraint",
+        V,
+        _distance_rows,
+    ),
 ]
 AUV = [
     ("VehicleForceTask", lambda: T.VehicleForceTask("hull"), "task", F, lambda m, q: _thruster_wrenches(m, q)),

@@ -2,6 +2,7 @@
 
 from qpjax.constraints.base import Constraint, ConstraintRows
 from qpjax.constraints.body import BodyVelocityConstraint
+from qpjax.constraints.collision import CollisionAvoidanceConstraint, CollisionAvoidanceParams
 from qpjax.constraints.joint import (
     JointAccelerationConstraint,
     JointForceConstraint,
@@ -12,6 +13,8 @@ from qpjax.constraints.thrust import ThrustLimitConstraint, ThrustRateConstraint
 
 __all__ = [
     "BodyVelocityConstraint",
+    "CollisionAvoidanceConstraint",
+    "CollisionAvoidanceParams",
     "Constraint",
     "ConstraintRows",
     "JointAccelerationConstraint",

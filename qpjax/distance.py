@@ -1,0 +1,255 @@
+"""Signed distance between two convex geoms, with witness points and normal, as
+C MuJoCo's ``mj_geomDistance`` defines them: ``d > 0`` the gap between the
+surfaces, ``d < 0`` the depth of penetration; ``point_a`` on geom ``a``'s
+surface, ``point_b`` on ``b``'s, and ``normal`` the unit direction from ``a``
+to ``b`` along which ``d`` is measured (``point_b − point_a = d · normal``).
+
+A geom is a *core* swept by a sphere of ``radius``: a sphere is a point, a
+capsule a segment, a box, an ellipsoid, a cylinder and a convex mesh their own
+solid, each with radius 0. The distance between cores comes from GJK
+(Gilbert–Johnson–Keerthi) on their support functions
+``s(u) = argmax_{x ∈ core} uᵀx``; the geoms' distance is that minus the two
+radii. So shallow penetration of a sphere or capsule is exact; where the cores
+themselves overlap (deep penetration, or two boxes touching) the depth is
+reported as ``−(r_a + r_b)`` along the line between the geoms' centres, a
+bound, not the penetration depth. A plane is the half-space below its ``z = 0``
+(as in MuJoCo); its distance to a geom is closed form.
+
+MJX's colliders are not used for this: they are contact generators, and its
+convex ones (box, mesh) report ``dist = 1`` for every separated pair.
+
+Derivatives: GJK runs on values only (``stop_gradient``); ``distance`` is then
+re-evaluated as ``normalᵀ(p_b − p_a) − r_a − r_b`` with the core witness points
+fixed on their geoms, which is its exact first derivative with respect to the
+geoms' poses (the witness points' motion along the surfaces is second order).
+"""
+
+from itertools import combinations
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from qpjax.errors import ConfigurationError, ModelError
+
+BOX, ELLIPSOID, CYLINDER, MESH, PLANE = "box", "ellipsoid", "cylinder", "mesh", "plane"
+
+# static subsets of a GJK simplex's four vertices, smallest first
+_SUBSETS = tuple(s for k in range(1, 5) for s in combinations(range(4), k))
+
+
+class Shape(NamedTuple):
+    """A geom's shape as GJK sees it (static, from the model).
+
+    ``kind``: ``"box"`` (a sphere, capsule or box: a box core of half-extents
+    ``half``, zero along the axes it does not extend), ``"ellipsoid"``,
+    ``"cylinder"`` (``half = (r, r, h)``), ``"mesh"`` (``vertices (V, 3)`` in
+    the geom frame) or ``"plane"``. ``radius``: the sphere swept over the core."""
+
+    kind: str
+    half: np.ndarray  # (3,)
+    radius: float
+    vertices: np.ndarray | None = None  # (V, 3), kind "mesh"
+    mesh: int = -1  # mesh id (groups pairs whose vertices are the same)
+
+
+def geom_shape(model: mujoco.MjModel, geom: int) -> Shape:
+    """The :class:`Shape` of geom ``geom``; a height field or SDF raises ``ModelError``."""
+    t, size = int(model.geom_type[geom]), np.asarray(model.geom_size[geom], np.float64)
+    G = mujoco.mjtGeom
+    if t == G.mjGEOM_SPHERE:
+        return Shape(BOX, np.zeros(3), float(size[0]))
+    if t == G.mjGEOM_CAPSULE:
+        return Shape(BOX, np.array([0.0, 0.0, size[1]]), float(size[0]))
+    if t == G.mjGEOM_BOX:
+        return Shape(BOX, size.copy(), 0.0)
+    if t == G.mjGEOM_ELLIPSOID:
+        return Shape(ELLIPSOID, size.copy(), 0.0)
+    if t == G.mjGEOM_CYLINDER:
+        return Shape(CYLINDER, np.array([size[0], size[0], size[1]]), 0.0)
+    if t == G.mjGEOM_PLANE:
+        return Shape(PLANE, np.zeros(3), 0.0)
+    if t == G.mjGEOM_MESH:
+        mid = int(model.geom_dataid[geom])
+        adr, num = int(model.mesh_vertadr[mid]), int(model.mesh_vertnum[mid])
+        return Shape(MESH, np.zeros(3), 0.0, np.asarray(model.mesh_vert[adr : adr + num], np.float64), mid)
+    name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom) or f"#{geom}"
+    raise ModelError(
+        f"geom {name!r} is a {mujoco.mjtGeom(t).name.removeprefix('mjGEOM_').lower()}: distances are "
+        "computed for spheres, capsules, boxes, ellipsoids, cylinders, convex meshes and planes"
+    )
+
+
+class Core(NamedTuple):
+    """A geom's traced pose and size: ``pos (3,)``, ``rot (3, 3)`` (world),
+    ``half (3,)`` and ``radius ()`` as in :class:`Shape`."""
+
+    pos: jax.Array
+    rot: jax.Array
+    half: jax.Array
+    radius: jax.Array
+
+
+class Distance(NamedTuple):
+    """See the module docstring; each field per pair (leading axes under vmap)."""
+
+    distance: jax.Array  # ()
+    point_a: jax.Array  # (3,) on a's surface
+    point_b: jax.Array  # (3,) on b's surface
+    normal: jax.Array  # (3,) unit, from a to b
+
+
+def _sign(x):
+    return jnp.where(x >= 0, 1.0, -1.0).astype(x.dtype)
+
+
+def support(kind: str, core: Core, direction: jax.Array, vertices: np.ndarray | None = None) -> jax.Array:
+    """``(3,)`` world point of ``core`` farthest along ``direction`` (world)."""
+    u = core.rot.T @ direction
+    h = core.half
+    tiny = jnp.finfo(u.dtype).tiny
+    if kind == BOX:
+        s = h * _sign(u)
+    elif kind == ELLIPSOID:
+        hu = h * u
+        n = jnp.sqrt(jnp.maximum(hu @ hu, tiny))
+        s = h * hu / n
+    elif kind == CYLINDER:
+        r = jnp.sqrt(u[0] ** 2 + u[1] ** 2)
+        radial = jnp.where(r > 0, 1.0 / jnp.maximum(r, tiny), 0.0) * h[0]
+        s = jnp.stack([u[0] * radial, u[1] * radial, h[2] * _sign(u[2])])
+    elif kind == MESH:
+        V = jnp.asarray(vertices, u.dtype)
+        s = V[jnp.argmax(V @ u)]
+    else:
+        raise ConfigurationError(f"no support function for {kind!r}")
+    return core.pos + core.rot @ s
+
+
+def _solve_gram(G: jax.Array, r: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``(G⁻¹ r, det G)`` for a symmetric ``G`` of size 1–3 (closed form: no
+    LAPACK call inside a batched loop); ``G⁻¹ r`` is garbage where ``det ≈ 0``."""
+    k = G.shape[0]
+    if k == 1:
+        det = G[0, 0]
+        adj = jnp.ones((1, 1), G.dtype)
+    elif k == 2:
+        det = G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]
+        adj = jnp.array([[G[1, 1], -G[0, 1]], [-G[1, 0], G[0, 0]]])
+    else:
+        c0, c1, c2 = jnp.cross(G[1], G[2]), jnp.cross(G[2], G[0]), jnp.cross(G[0], G[1])
+        det = G[0] @ c0
+        adj = jnp.stack([c0, c1, c2])
+    safe = jnp.where(det != 0, det, 1.0)
+    return adj @ r / safe, det
+
+
+def _closest_on_simplex(P: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The point of ``conv{P_i : mask_i}`` nearest the origin, as barycentric
+    weights ``λ (4,)`` and the vertices it needs (``mask (4,)``): the nearest of
+    every face's affine projection that lies in the face (each such projection
+    is a point of the hull, and the nearest point projects onto its own face)."""
+    eps = jnp.finfo(P.dtype).eps
+    lams, oks, norms = [], [], []
+    for s in _SUBSETS:
+        Q = P[np.asarray(s)]
+        if len(s) == 1:
+            lam = jnp.ones(1, P.dtype)
+            ok = True
+        else:
+            D = Q[1:] - Q[0]
+            G = D @ D.T
+            mu, det = _solve_gram(G, -D @ Q[0])
+            lam = jnp.concatenate([1.0 - jnp.sum(mu, keepdims=True), mu])
+            scale = jnp.trace(G) ** (len(s) - 1)
+            ok = (det > eps * scale) & jnp.all(lam >= 0)
+        ok = ok & jnp.all(mask[np.asarray(s)])
+        x = lam @ Q
+        full = jnp.zeros(4, P.dtype).at[np.asarray(s)].set(lam)
+        lams.append(full)
+        oks.append(ok)
+        norms.append(x @ x)
+    oks, norms = jnp.stack(oks), jnp.stack(norms)
+    best = jnp.argmin(jnp.where(oks, norms, jnp.inf))
+    lam = jnp.stack(lams)[best]
+    used = jnp.asarray(np.array([[i in s for i in range(4)] for s in _SUBSETS]))[best]
+    return lam, used
+
+
+def _gjk(kind_a, a: Core, kind_b, b: Core, vertices_a, vertices_b, max_iterations: int):
+    """Core witness points ``(p_a, p_b)`` of ``min |p_a − p_b|`` over the cores,
+    and whether the cores overlap."""
+    dtype = a.pos.dtype
+    eps = jnp.finfo(dtype).eps
+    s_a = lambda u: support(kind_a, a, u, vertices_a)
+    s_b = lambda u: support(kind_b, b, u, vertices_b)
+    c = b.pos - a.pos
+    c = jnp.where(c @ c > 0, c, jnp.array([1.0, 0.0, 0.0], dtype))
+    A = jnp.zeros((4, 3), dtype).at[0].set(s_a(c))
+    B = jnp.zeros((4, 3), dtype).at[0].set(s_b(-c))
+    mask = jnp.array([True, False, False, False])
+    lam = jnp.array([1.0, 0.0, 0.0, 0.0], dtype)
+    scale = jnp.sqrt(c @ c) + jnp.sum(jnp.abs(a.half)) + jnp.sum(jnp.abs(b.half))
+    tiny = (100 * eps * scale) ** 2
+
+    def body(carry):
+        A, B, mask, lam, it, _ = carry
+        v = lam @ (A - B)
+        vv = v @ v
+        pa, pb = s_a(-v), s_b(v)
+        converged = (vv - v @ (pa - pb) <= 4 * eps * vv) | (vv <= tiny)
+        slot = jnp.argmin(mask)
+        A2, B2, m2 = A.at[slot].set(pa), B.at[slot].set(pb), mask.at[slot].set(True)
+        lam2, m3 = _closest_on_simplex(A2 - B2, m2)
+        v2 = lam2 @ (A2 - B2)
+        take = ~converged & (v2 @ v2 < vv)
+        A, B = jnp.where(take, A2, A), jnp.where(take, B2, B)
+        mask, lam = jnp.where(take, m3, mask), jnp.where(take, lam2, lam)
+        done = ~take | (v2 @ v2 <= tiny) | jnp.all(m3)
+        return A, B, mask, lam, it + 1, done
+
+    carry = (A, B, mask, lam, 0, False)
+    A, B, mask, lam, _, _ = jax.lax.while_loop(lambda c: ~c[5] & (c[4] < max_iterations), body, carry)
+    pa, pb = lam @ A, lam @ B
+    v = pb - pa
+    return pa, pb, (v @ v <= tiny) | jnp.all(mask)
+
+
+def signed_distance(
+    kind_a: str,
+    a: Core,
+    kind_b: str,
+    b: Core,
+    vertices_a: np.ndarray | None = None,
+    vertices_b: np.ndarray | None = None,
+    max_iterations: int = 32,
+) -> Distance:
+    """The :class:`Distance` from geom ``a`` to geom ``b`` (kinds static, see
+    :class:`Shape`; a plane only as ``a``). Differentiable in the poses as the
+    module docstring says; finite for every finite input."""
+    sg = jax.lax.stop_gradient
+    a0, b0 = jax.tree.map(sg, a), jax.tree.map(sg, b)
+    if kind_b == PLANE:
+        raise ConfigurationError("a plane must be geom a")
+    if kind_a == PLANE:
+        n = a0.rot[:, 2]
+        pb = support(kind_b, b0, -n, vertices_b)
+        pa = pb - (n @ (pb - a0.pos)) * n
+        overlap = jnp.asarray(False)
+    else:
+        pa, pb, overlap = _gjk(kind_a, a0, kind_b, b0, vertices_a, vertices_b, max_iterations)
+        v = pb - pa
+        centres = b0.pos - a0.pos
+        fallback = jnp.where(centres @ centres > 0, centres, jnp.array([0.0, 0.0, 1.0], v.dtype))
+        w = jnp.where(overlap, fallback, v)
+        n = w / jnp.sqrt(w @ w)
+        mid = 0.5 * (pa + pb)
+        pa, pb = jnp.where(overlap, mid, pa), jnp.where(overlap, mid, pb)
+    n = sg(n)
+    # the witness points, fixed on their geoms, moved with the (differentiable) poses
+    local_a, local_b = sg(a0.rot.T @ (pa - a0.pos)), sg(b0.rot.T @ (pb - b0.pos))
+    pa, pb = a.pos + a.rot @ local_a, b.pos + b.rot @ local_b
+    d = n @ (pb - pa) - a.radius - b.radius
+    return Distance(d, pa + a.radius * n, pb - b.radius * n, n)

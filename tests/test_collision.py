@@ -1,0 +1,297 @@
+"""Collision avoidance against C MuJoCo: signed distances, witness points and
+normals against ``mj_geomDistance`` for every supported shape pair; each row
+against central differences of ``mj_geomDistance`` along random joint
+velocities; a closed loop on the shipped scene whose distances, from
+``mj_geomDistance``, never fall below the minimum."""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+import qpjax
+from qpjax import models
+from qpjax.constraints import CollisionAvoidanceConstraint
+from qpjax.context import State
+from qpjax.errors import ConfigurationError, ModelError
+
+# six bodies, each on three slides and three hinges (chain kinematics), with one
+# geom of every kind at an offset in its body, and a tilted plane in the world
+_SHAPES = """<mujoco><asset><mesh name="tet" vertex="0 0 0  0.2 0 0  0 0.15 0  0 0 0.1  0.1 0.1 0.1"/></asset>
+<worldbody><geom name="floor" type="plane" size="1 1 0.1" pos="0 0 -0.45" euler="0.1 -0.05 0"/>
+{bodies}</worldbody></mujoco>"""
+_GEOMS = [
+    ("sph", 'type="sphere" size="0.07"'),
+    ("cap", 'type="capsule" size="0.05 0.12"'),
+    ("box", 'type="box" size="0.1 0.06 0.12"'),
+    ("ell", 'type="ellipsoid" size="0.1 0.06 0.08"'),
+    ("cyl", 'type="cylinder" size="0.06 0.1"'),
+    ("mesh", 'type="mesh" mesh="tet"'),
+]
+
+
+def _shapes_model() -> mujoco.MjModel:
+    bodies = ""
+    for name, attrs in _GEOMS:
+        axes = ("1 0 0", "0 1 0", "0 0 1")
+        joints = "".join(
+            f'<joint name="{name}_{kind}{i}" type="{kind}" axis="{axes[i]}"/>'
+            for kind in ("slide", "hinge")
+            for i in range(3)
+        )
+        geom = f'<geom name="{name}" {attrs} pos="0.02 -0.01 0.03" euler="0.3 0.2 0.1"/>'
+        bodies += f'<body name="{name}_body">{joints}{geom}</body>'
+    return mujoco.MjModel.from_xml_string(_SHAPES.format(bodies=bodies))
+
+
+def _reference(model, q, pairs):
+    """``(d, from, to)`` of ``mj_geomDistance`` for each pair at ``q``."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    out = []
+    for g1, g2 in pairs:
+        ft = np.zeros(6)
+        d = mujoco.mj_geomDistance(model, data, g1, g2, 10.0, ft)
+        out.append((d, ft[:3].copy(), ft[3:].copy()))
+    return out
+
+
+@functools.cache
+def _shapes_controller():
+    model = _shapes_model()
+    names = [n for n, _ in _GEOMS]
+    ctrl = qpjax.KinematicTreeController(model, dt=0.01)
+    ctrl.add_task("posture", qpjax.tasks.JointPositionTask())
+    ctrl.add_constraint("collision", CollisionAvoidanceConstraint([(names + ["floor"], names)], detection_distance=5.0))
+    c = ctrl.build()
+    return model, c, c.spec.constraints["collision"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_distances_match_mj_geomDistance(dtype):
+    model, c, col = _shapes_controller()
+    assert len(col.geom_ids) == 21  # 15 pairs of the six bodies' geoms, 6 with the plane
+    rng = np.random.default_rng(3)
+    n = 48
+    qs = np.concatenate(
+        [np.hstack([rng.uniform(-0.35, 0.35, (n, 3)), rng.uniform(-np.pi, np.pi, (n, 3))]) for _ in _GEOMS], axis=1
+    )
+    dist = jax.jit(jax.vmap(lambda q: col.distances(State(c.kinematics(c.make_data(q)), 0.01))))(jnp.asarray(qs, dtype))
+    dist = jax.tree.map(np.asarray, dist)
+    assert all(a.dtype == dtype for a in jax.tree.leaves(dist))
+    f64 = dtype == jnp.float64
+    # (distance, witness points, normal): polytope cores (points, segments, boxes,
+    # meshes; planes) converge exactly; on a curved surface (ellipsoid, cylinder)
+    # GJK stops at the precision's floor, and the witness points, along flat
+    # directions of the distance, carry its square root
+    if f64:
+        tolerance = {False: (1e-12, 1e-12, 1e-9), True: (1e-9, 2e-6, 1e-4)}
+    else:
+        tolerance = {False: (1e-6, 1e-6, 1e-5), True: (2e-5, 1e-3, 2e-2)}
+    radius = lambda g: model.geom_size[g, 0] if model.geom_type[g] in (2, 3) else 0.0  # sphere, capsule
+    curved = lambda g: model.geom_type[g] in (4, 5)  # ellipsoid, cylinder
+    cores = _shapes_model()
+    for g in range(cores.ngeom):
+        if radius(g):
+            cores.geom_size[g, 0] = 0.0
+    separated = swept = 0
+    for k in range(n):
+        for i, ((g1, g2), (d, p1, p2)) in enumerate(zip(col.geom_ids, _reference(model, qs[k], col.geom_ids))):
+            ours = dist.distance[k, i]
+            tol_d, tol_p, tol_n = tolerance[bool(curved(g1) or curved(g2))]
+            where = str((col.geom_pairs[i], k, ours, d))
+            if d >= 0:
+                separated += 1
+                assert abs(ours - d) < tol_d, where
+                np.testing.assert_allclose(dist.point_a[k, i], p1, atol=tol_p, err_msg=where)
+                np.testing.assert_allclose(dist.point_b[k, i], p2, atol=tol_p, err_msg=where)
+                if d > 1e-2:
+                    n_ref = (p2 - p1) / np.linalg.norm(p2 - p1)
+                    np.testing.assert_allclose(dist.normal[k, i], n_ref, atol=tol_n, err_msg=where)
+            else:
+                # in contact: with the cores (the geoms with their radii removed) apart,
+                # the depth is exact, d = core distance − r_a − r_b (the distance to a
+                # convex set grows at rate 1 along its normal)
+                core = _reference(cores, qs[k], [(g1, g2)])[0][0] - radius(g1) - radius(g2)
+                if core > -(radius(g1) + radius(g2)) + 1e-3:
+                    swept += 1
+                    assert abs(ours - core) < max(tol_d, 1e-6), where
+                else:  # the cores overlap: the depth is a bound
+                    assert ours <= 1e-6, where
+    assert separated > 600 and swept > 10, (separated, swept)
+
+
+# the shipped scene: the 3-joint arm, a pedestal, a ball and a block
+SCENE_PAIRS = [("link3", ["ball", "block", "pedestal", "link1"]), ("link2", ["ball", "block", "pedestal"])]
+
+
+@functools.cache
+def _scene_controller(with_collision=True, gain=0.5):
+    model = models.load("arm3_scene")
+    ctrl = qpjax.KinematicTreeController(model, dt=0.01)
+    ctrl.add_task("reach", qpjax.tasks.BodyPositionTask("tip"), priority=0)
+    ctrl.add_task("posture", qpjax.tasks.JointPositionTask(), priority=1, weight=1e-2)
+    ctrl.add_constraint("velocity", qpjax.constraints.JointVelocityConstraint())
+    ctrl.add_constraint("range", qpjax.constraints.JointPositionConstraint())
+    if with_collision:
+        ctrl.add_constraint("collision", CollisionAvoidanceConstraint(SCENE_PAIRS, gain=gain))
+    c = ctrl.build()
+    return model, c
+
+
+def test_rows_are_the_distance_derivative():
+    """Row ``i`` times ``v`` is ``−ḋ_i``: against central differences of
+    ``mj_geomDistance`` along random joint velocities (float64 C reference,
+    float32 rows)."""
+    model, c = _scene_controller()
+    col = c.spec.constraints["collision"]
+    assert len(col.geom_ids) == 7
+    rng = np.random.default_rng(0)
+    lowered = jax.jit(c.hierarchy)
+    params = c.init_params(jnp.float32)
+    params["collision"] = params["collision"]._replace(detection_distance=jnp.float32(10.0))
+    index = list(c.spec.constraints).index("collision")
+    for _ in range(6):
+        q = rng.uniform(-1.5, 1.5, 3)
+        h = lowered(params, c.make_data(jnp.asarray(q, jnp.float32)))
+        G = np.asarray(h.inequalities[index].G)[:, : model.nv]
+        base = _reference(model, q, col.geom_ids)
+        for _ in range(3):
+            v = rng.normal(size=3)
+            eps = 1e-6
+            plus = _reference(model, q + eps * v, col.geom_ids)
+            minus = _reference(model, q - eps * v, col.geom_ids)
+            for i in range(len(col.geom_ids)):
+                if base[i][0] <= 0:
+                    continue
+                rate = (plus[i][0] - minus[i][0]) / (2 * eps)
+                assert abs(G[i] @ v + rate) < 2e-4 * max(1.0, abs(rate)), (col.geom_pairs[i], G[i] @ v, -rate)
+
+
+def test_detection_distance_and_switches_without_recompile():
+    """Pairs beyond the detection distance give ``h = +inf`` rows; the params
+    (margins, gain, active) are traced: one trace for all of them."""
+    model, c = _scene_controller()
+    col = c.spec.constraints["collision"]
+    traces = []
+
+    def lowered(p, d):
+        traces.append(1)
+        return c.hierarchy(p, d)
+
+    lowered = jax.jit(lowered)
+    q = np.array([0.4, 0.9, 1.2])
+    data = c.make_data(jnp.asarray(q, jnp.float32))
+    index = list(c.spec.constraints).index("collision")
+    ref = np.array([d for d, _, _ in _reference(model, q, col.geom_ids)])
+    params = c.init_params(jnp.float32)
+    for detection, minimum, gain in ((0.1, 0.01, 0.5), (0.2, 0.05, 0.8), (1.0, 0.0, 1.0)):
+        p = dict(params)
+        p["collision"] = p["collision"]._replace(
+            detection_distance=jnp.float32(detection), minimum_distance=jnp.float32(minimum), gain=jnp.float32(gain)
+        )
+        h = np.asarray(lowered(p, data).inequalities[index].h)
+        near = ref <= detection
+        assert near.any() and (~near).any() or detection == 1.0
+        np.testing.assert_allclose(h[near], gain * (ref[near] - minimum) / 0.01, rtol=1e-4)
+        assert np.all(np.isposinf(h[~near]))
+    p = dict(params)
+    p["collision"] = p["collision"]._replace(active=jnp.float32(0.0))
+    assert np.all(np.isposinf(np.asarray(lowered(p, data).inequalities[index].h)))
+    assert len(traces) == 1
+
+
+def _min_distances(model, qs, pairs):
+    """``(T, B)``: the least ``mj_geomDistance`` over ``pairs`` per tick and robot."""
+    return np.array([[min(d for d, _, _ in _reference(model, q, pairs)) for q in row] for row in qs])
+
+
+@pytest.mark.slow
+def test_closed_loop_keeps_the_minimum_distance():
+    """16 random tip targets, many behind the ball, the block or in the
+    pedestal, 250 ticks of the float32 controller integrated as ``q += dt v``:
+    no tick below ``d_min − 1 mm`` by ``mj_geomDistance``, every command
+    certified; without the constraint the same targets drive the arm into the
+    obstacles."""
+    model, c = _scene_controller()
+    _, free = _scene_controller(with_collision=False)
+    col = c.spec.constraints["collision"]
+    rng = np.random.default_rng(7)
+    B, T = 16, 250
+    targets = np.column_stack([rng.uniform(0.1, 0.45, B), rng.uniform(-0.35, 0.3, B), rng.uniform(0.0, 0.55, B)])
+    q0 = np.tile([0.0, -0.3, 0.6], (B, 1))
+
+    def rollout(ctrl):
+        def tick(q, target):
+            p = ctrl.init_params(jnp.float32)
+            p["reach"] = p["reach"]._replace(target=target)
+            cmd = ctrl.solve(p, ctrl.make_data(q))
+            return q + 0.01 * cmd.joint_velocity, (q, cmd.status)
+
+        def run(q, target):
+            return jax.lax.scan(lambda q, _: tick(q, target), q, None, length=T)[1]
+
+        qs, status = jax.jit(jax.vmap(run))(jnp.asarray(q0, jnp.float32), jnp.asarray(targets, jnp.float32))
+        return np.swapaxes(np.asarray(qs, np.float64), 0, 1), np.asarray(status).T
+
+    qs, status = rollout(c)
+    assert np.all(status == int(qpjax.Status.SOLUTION_FOUND)), np.unique(status, return_counts=True)
+    least = _min_distances(model, qs[::2], col.geom_ids)
+    assert least.min() >= 0.01 - 1e-3, least.min()
+    qs_free, _ = rollout(free)
+    assert _min_distances(model, qs_free[::5], col.geom_ids).min() < 0.0
+
+
+def test_gradient_through_the_constraint():
+    """The command's derivative in ``minimum_distance`` where a collision row is
+    active, against central differences of the jitted solve (float64)."""
+    model, c = _scene_controller()
+    params = c.init_params(jnp.float64)
+    params["reach"] = params["reach"]._replace(target=jnp.array([0.3, -0.25, 0.1]))  # the block's centre
+    q = jnp.asarray([-0.946, -0.13, 0.506], jnp.float64)  # a collision row binds
+    data = c.make_data(q)
+
+    def velocity(dmin):
+        p = dict(params)
+        p["collision"] = p["collision"]._replace(minimum_distance=dmin, detection_distance=jnp.asarray(0.5))
+        return c.solve(p, data).joint_velocity
+
+    f = jax.jit(velocity)
+    dmin = jnp.asarray(0.03)
+    h = 1e-5
+    fd = (f(dmin + h) - f(dmin - h)) / (2 * h)
+    g = jax.jit(jax.jacrev(velocity))(dmin)
+    assert np.abs(np.asarray(fd)).max() > 1e-2  # a collision row is active
+    np.testing.assert_allclose(np.asarray(g), np.asarray(fd), rtol=1e-3, atol=1e-4)
+
+
+def test_bad_pairs_are_refused_early():
+    model = models.load("arm3_scene")
+
+    def add(constraint):
+        ctrl = qpjax.KinematicTreeController(model, dt=0.01)
+        ctrl.add_task("posture", qpjax.tasks.JointPositionTask())
+        ctrl.add_constraint("collision", constraint)
+
+    with pytest.raises(ModelError, match="neither a geom nor a body.*pedestal"):
+        add(CollisionAvoidanceConstraint([("link3", "table")]))
+    with pytest.raises(ConfigurationError, match="no geom pair"):
+        add(CollisionAvoidanceConstraint([("link2", "link3")]))  # parent and child
+    with pytest.raises(ConfigurationError, match="gain"):
+        CollisionAvoidanceConstraint([("link3", "ball")], gain=0.0)
+    with pytest.raises(ConfigurationError, match="minimum_distance < detection_distance"):
+        CollisionAvoidanceConstraint([("link3", "ball")], minimum_distance=0.2, detection_distance=0.1)
+    hfield = mujoco.MjModel.from_xml_string(
+        """<mujoco><asset><hfield name="h" nrow="2" ncol="2" size="1 1 0.1 0.1"/></asset><worldbody>
+        <geom name="ground" type="hfield" hfield="h"/><body name="b"><joint name="j" type="slide"/>
+        <geom name="s" type="sphere" size="0.1"/></body></worldbody></mujoco>"""
+    )
+    ctrl = qpjax.KinematicTreeController(hfield, dt=0.01)
+    ctrl.add_task("posture", qpjax.tasks.JointPositionTask())
+    with pytest.raises(ModelError, match="'ground' is a hfield"):
+        ctrl.add_constraint("collision", CollisionAvoidanceConstraint([("s", "ground")]))
