@@ -46,6 +46,11 @@ SUITES = {
         "active_freezing",
         "freezing a solved level's strongly active rows, on and off, on the Panda",
     ),
+    "collision": (
+        "benchmarks.collision_avoidance",
+        "collision_avoidance",
+        "the 3-joint arm among obstacles, collision avoidance in closed loop beside mink; its cost per solve",
+    ),
     "closed-loop": (
         "benchmarks.closed_loop",
         "closed_loop",

@@ -36,7 +36,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from benchmarks.common import environment, markdown_table, save
+from benchmarks.common import environment, markdown_table, save, status_lines
 from qpjax.scenarios import panda_controller, reachable_poses
 
 DT = 0.01
@@ -212,19 +212,10 @@ def main(argv=None):
                 ("µs per arm-tick", "us_per_arm_tick", ".1f"),
             ],
         )
-        q_rows = [r for r in rows if "ticks_solved" in r]
-        if q_rows:
-            lines += ["", "qpjax statuses over all ticks:", ""]
-            lines += markdown_table(
-                q_rows,
-                [
-                    ("solved", "ticks_solved", ".4f"),
-                    ("partial", "ticks_partial", ".4f"),
-                    ("none", "ticks_none", ".4f"),
-                    ("none, uncertified iterate sent", "ticks_uncertified", ".4f"),
-                    ("arms ever none", "arms_ever_none", "d"),
-                ],
-            )
+        lines += status_lines(
+            rows,
+            [("none, uncertified iterate sent", "ticks_uncertified", ".4f"), ("arms ever none", "arms_ever_none", "d")],
+        )
         payload = {"environment": env, "arms": args.arms, "ticks": args.ticks, "dt": DT, "rows": rows}
         if args.quick:
             print("\n".join(lines))

@@ -149,6 +149,26 @@ def markdown_table(rows, columns) -> list[str]:
     return lines
 
 
+# the status columns of a closed-loop table (rows with ``ticks_solved``), for :func:`status_lines`
+STATUS_COLUMNS = [
+    ("solved", "ticks_solved", ".4f"),
+    ("partial", "ticks_partial", ".4f"),
+    ("none", "ticks_none", ".4f"),
+]
+
+
+def status_lines(rows, columns=()) -> list[str]:
+    """Markdown lines "qpjax statuses over all ticks" of the rows that carry
+    ``ticks_solved`` (none: no lines); ``columns`` are appended to
+    :data:`STATUS_COLUMNS`."""
+    q_rows = [r for r in rows if "ticks_solved" in r]
+    if not q_rows:
+        return []
+    return ["", "qpjax statuses over all ticks:", ""] + markdown_table(
+        q_rows, [("system", "system", "s"), *STATUS_COLUMNS, *columns]
+    )
+
+
 def save(name: str, payload: dict, table: str, quiet: bool = False):
     RESULTS.mkdir(parents=True, exist_ok=True)
     tag = payload["environment"]["device"].split(":")[0]

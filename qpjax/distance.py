@@ -6,8 +6,9 @@ to ``b`` along which ``d`` is measured (``point_b − point_a = d · normal``).
 
 A geom is a *core* swept by a sphere of ``radius``: a sphere is a point, a
 capsule a segment, a box, an ellipsoid, a cylinder and a convex mesh their own
-solid, each with radius 0. The distance between cores comes from GJK
-(Gilbert–Johnson–Keerthi) on their support functions
+solid, each with radius 0. The distance between cores is closed form for a
+point or a segment against a point, a segment or a box, and otherwise comes
+from GJK (Gilbert–Johnson–Keerthi) on their support functions
 ``s(u) = argmax_{x ∈ core} uᵀx``; the geoms' distance is that minus the two
 radii. So shallow penetration of a sphere or capsule is exact; where the cores
 themselves overlap (deep penetration, or two boxes touching) the depth is
@@ -34,7 +35,15 @@ import numpy as np
 
 from qpjax.errors import ConfigurationError, ModelError
 
-BOX, ELLIPSOID, CYLINDER, MESH, PLANE = "box", "ellipsoid", "cylinder", "mesh", "plane"
+POINT, SEGMENT, BOX, ELLIPSOID, CYLINDER, MESH, PLANE = (
+    "point",
+    "segment",
+    "box",
+    "ellipsoid",
+    "cylinder",
+    "mesh",
+    "plane",
+)
 
 # static subsets of a GJK simplex's four vertices, smallest first
 _SUBSETS = tuple(s for k in range(1, 5) for s in combinations(range(4), k))
@@ -43,8 +52,8 @@ _SUBSETS = tuple(s for k in range(1, 5) for s in combinations(range(4), k))
 class Shape(NamedTuple):
     """A geom's shape as GJK sees it (static, from the model).
 
-    ``kind``: ``"box"`` (a sphere, capsule or box: a box core of half-extents
-    ``half``, zero along the axes it does not extend), ``"ellipsoid"``,
+    ``kind``: the core, ``"point"`` (a sphere), ``"segment"`` (a capsule:
+    ``half = (0, 0, h)``), ``"box"`` (half-extents ``half``), ``"ellipsoid"``,
     ``"cylinder"`` (``half = (r, r, h)``), ``"mesh"`` (``vertices (V, 3)`` in
     the geom frame) or ``"plane"``. ``radius``: the sphere swept over the core."""
 
@@ -60,9 +69,9 @@ def geom_shape(model: mujoco.MjModel, geom: int) -> Shape:
     t, size = int(model.geom_type[geom]), np.asarray(model.geom_size[geom], np.float64)
     G = mujoco.mjtGeom
     if t == G.mjGEOM_SPHERE:
-        return Shape(BOX, np.zeros(3), float(size[0]))
+        return Shape(POINT, np.zeros(3), float(size[0]))
     if t == G.mjGEOM_CAPSULE:
-        return Shape(BOX, np.array([0.0, 0.0, size[1]]), float(size[0]))
+        return Shape(SEGMENT, np.array([0.0, 0.0, size[1]]), float(size[0]))
     if t == G.mjGEOM_BOX:
         return Shape(BOX, size.copy(), 0.0)
     if t == G.mjGEOM_ELLIPSOID:
@@ -110,7 +119,7 @@ def support(kind: str, core: Core, direction: jax.Array, vertices: np.ndarray | 
     u = core.rot.T @ direction
     h = core.half
     tiny = jnp.finfo(u.dtype).tiny
-    if kind == BOX:
+    if kind in (POINT, SEGMENT, BOX):  # a box with zero extents where the core has none
         s = h * _sign(u)
     elif kind == ELLIPSOID:
         hu = h * u
@@ -178,6 +187,58 @@ def _closest_on_simplex(P: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.A
     return lam, used
 
 
+def _point_segment(p: jax.Array, seg: Core) -> jax.Array:
+    """The point of segment ``seg`` nearest ``p``."""
+    u, h = seg.rot[:, 2], seg.half[2]
+    t = jnp.clip((p - seg.pos) @ u, -h, h)
+    return seg.pos + t * u
+
+
+def _segment_segment(a: Core, b: Core) -> tuple[jax.Array, jax.Array]:
+    """The nearest points of two segments (parallel ones: the pair nearest the
+    middle of their overlap's projection, as any pair of the overlap is)."""
+    ua, ub, ha, hb = a.rot[:, 2], b.rot[:, 2], a.half[2], b.half[2]
+    r = a.pos - b.pos
+    c = ua @ ub
+    denom = 1.0 - c * c  # |ua × ub|², both unit
+    parallel = denom <= 16 * jnp.finfo(r.dtype).eps
+    # unconstrained nearest parameters, then each clamped and the other re-solved
+    s = jnp.where(parallel, 0.0, (c * (ub @ r) - ua @ r) / jnp.where(parallel, 1.0, denom))
+    s = jnp.clip(s, -ha, ha)
+    t = jnp.clip((ub @ r) + c * s, -hb, hb)
+    s = jnp.clip(c * t - ua @ r, -ha, ha)
+    # parallel: the middle of the overlap of b's projection onto a's line
+    lo = jnp.maximum(-ha, jnp.minimum(-(ua @ r) - hb * jnp.abs(c), -(ua @ r) + hb * jnp.abs(c)))
+    hi = jnp.minimum(ha, jnp.maximum(-(ua @ r) - hb * jnp.abs(c), -(ua @ r) + hb * jnp.abs(c)))
+    s_par = jnp.clip(0.5 * (lo + hi), -ha, ha)
+    s = jnp.where(parallel, s_par, s)
+    t = jnp.where(parallel, jnp.clip((ub @ r) + c * s, -hb, hb), t)
+    return a.pos + s * ua, b.pos + t * ub
+
+
+def _point_box(p: jax.Array, box: Core) -> jax.Array:
+    """The point of the solid box ``box`` nearest ``p`` (``p`` itself inside)."""
+    local = box.rot.T @ (p - box.pos)
+    return box.pos + box.rot @ jnp.clip(local, -box.half, box.half)
+
+
+def _closed_form(kind_a, a: Core, kind_b, b: Core):
+    """Core witness points ``(p_a, p_b)`` where a closed form exists, else None."""
+    if kind_a == POINT and kind_b == POINT:
+        return a.pos, b.pos
+    if kind_a == POINT and kind_b == SEGMENT:
+        return a.pos, _point_segment(a.pos, b)
+    if kind_a == SEGMENT and kind_b == POINT:
+        return _point_segment(b.pos, a), b.pos
+    if kind_a == SEGMENT and kind_b == SEGMENT:
+        return _segment_segment(a, b)
+    if kind_a == POINT and kind_b == BOX:
+        return a.pos, _point_box(a.pos, b)
+    if kind_a == BOX and kind_b == POINT:
+        return _point_box(b.pos, a), b.pos
+    return None
+
+
 def _gjk(kind_a, a: Core, kind_b, b: Core, vertices_a, vertices_b, max_iterations: int):
     """Core witness points ``(p_a, p_b)`` of ``min |p_a − p_b|`` over the cores,
     and whether the cores overlap."""
@@ -239,7 +300,13 @@ def signed_distance(
         pa = pb - (n @ (pb - a0.pos)) * n
         overlap = jnp.asarray(False)
     else:
-        pa, pb, overlap = _gjk(kind_a, a0, kind_b, b0, vertices_a, vertices_b, max_iterations)
+        closed = _closed_form(kind_a, a0, kind_b, b0)
+        if closed is None:
+            pa, pb, overlap = _gjk(kind_a, a0, kind_b, b0, vertices_a, vertices_b, max_iterations)
+        else:
+            pa, pb = closed
+            scale = jnp.sum(jnp.abs(a0.half)) + jnp.sum(jnp.abs(b0.half)) + jnp.sqrt(jnp.sum((b0.pos - a0.pos) ** 2))
+            overlap = jnp.sum((pb - pa) ** 2) <= (100 * jnp.finfo(pa.dtype).eps * scale) ** 2
         v = pb - pa
         centres = b0.pos - a0.pos
         fallback = jnp.where(centres @ centres > 0, centres, jnp.array([0.0, 0.0, 1.0], v.dtype))

@@ -15,6 +15,10 @@ demo, the benchmarks and the docs share, each defined once.
   home keyframe and reachable TCP targets (the TCP pose at other configurations near
   home, by C MuJoCo's forward kinematics); as arrays, or as ``(params, data)`` with
   the posture target at home.
+* :func:`arm3_scene_controller`: the 3-joint arm among obstacles
+  (``arm3_scene``): tip position (level 0) over posture (level 1), joint
+  position and velocity limits, and collision avoidance of the forearm and the
+  upper arm with the ball, the block, the pedestal and (the forearm) link1.
 * :func:`rov_controller`, :func:`rov_inputs`: the 8-thruster ROV's allocation,
   attitude (depth, roll, pitch, level 0) over body velocity (level 1), thrust limits.
 """
@@ -66,6 +70,33 @@ def panda_controller(
     ctrl.add_constraint("velocity", constraints.JointVelocityConstraint())
     if torque:
         ctrl.add_constraint("torque", constraints.JointForceConstraint())
+    return model, ctrl.build()
+
+
+# the geom pairs the arm3 scene keeps apart: forearm and upper arm against the obstacles,
+# the forearm against link1 (link2 and link3, parent and child, are MuJoCo-filtered)
+ARM3_SCENE_PAIRS = (
+    ("link3", ("ball", "block", "pedestal", "link1")),
+    ("link2", ("ball", "block", "pedestal")),
+)
+
+
+def arm3_scene_controller(
+    *, dt: float = 0.01, collision: bool = True, model=None
+) -> tuple[mujoco.MjModel, BuiltKinematicTreeController]:
+    """``(model, built controller)`` of the 3-joint arm in ``arm3_scene``: tip
+    position (``"reach"``, level 0, gain 10/s) over posture (``"posture"``, level
+    1, weight 0.01), ``"range"`` and ``"velocity"`` joint limits, and with
+    ``collision`` a :class:`~qpjax.constraints.CollisionAvoidanceConstraint`
+    (``"collision"``) over :data:`ARM3_SCENE_PAIRS` at its defaults."""
+    model = models.load("arm3_scene") if model is None else model
+    ctrl = KinematicTreeController(model, dt=dt)
+    ctrl.add_task("reach", tasks.BodyPositionTask("tip"), priority=0)
+    ctrl.add_task("posture", tasks.JointPositionTask(), priority=1, weight=1e-2)
+    ctrl.add_constraint("velocity", constraints.JointVelocityConstraint())
+    ctrl.add_constraint("range", constraints.JointPositionConstraint())
+    if collision:
+        ctrl.add_constraint("collision", constraints.CollisionAvoidanceConstraint(ARM3_SCENE_PAIRS))
     return model, ctrl.build()
 
 

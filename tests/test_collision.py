@@ -4,6 +4,7 @@ against central differences of ``mj_geomDistance`` along random joint
 velocities; a closed loop on the shipped scene whose distances, from
 ``mj_geomDistance``, never fall below the minimum."""
 
+import copy
 import functools
 
 import jax
@@ -17,8 +18,9 @@ from qpjax import models
 from qpjax.constraints import CollisionAvoidanceConstraint
 from qpjax.context import State
 from qpjax.errors import ConfigurationError, ModelError
+from qpjax.scenarios import arm3_scene_controller
 
-# six bodies, each on three slides and three hinges (chain kinematics), with one
+# eight bodies, each on three slides and three hinges (chain kinematics), with one
 # geom of every kind at an offset in its body, and a tilted plane in the world
 _SHAPES = """<mujoco><asset><mesh name="tet" vertex="0 0 0  0.2 0 0  0 0.15 0  0 0 0.1  0.1 0.1 0.1"/></asset>
 <worldbody><geom name="floor" type="plane" size="1 1 0.1" pos="0 0 -0.45" euler="0.1 -0.05 0"/>
@@ -30,6 +32,8 @@ _GEOMS = [
     ("ell", 'type="ellipsoid" size="0.1 0.06 0.08"'),
     ("cyl", 'type="cylinder" size="0.06 0.1"'),
     ("mesh", 'type="mesh" mesh="tet"'),
+    ("sph2", 'type="sphere" size="0.04"'),
+    ("cap2", 'type="capsule" size="0.03 0.09"'),
 ]
 
 
@@ -60,6 +64,34 @@ def _reference(model, q, pairs):
     return out
 
 
+def _row_models(model, col):
+    """Per row of ``col``, the model in which ``mj_geomDistance`` of the row's
+    geom pair is the row's distance: a capsule's sample becomes a sphere of its
+    radius at that point of its segment (the whole geom: ``model`` itself)."""
+    out = {}
+    for (g1, g2), (f1, f2) in zip(col.geom_ids, col.row_parts):
+        if (g1, g2, f1, f2) in out:
+            continue
+        m = model
+        if f1 is not None or f2 is not None:
+            m = copy.deepcopy(model)
+            for g, f in ((g1, f1), (g2, f2)):
+                if f is not None:
+                    R = np.zeros(9)
+                    mujoco.mju_quat2Mat(R, m.geom_quat[g])
+                    m.geom_pos[g] = m.geom_pos[g] + R.reshape(3, 3) @ np.array([0.0, 0.0, f * m.geom_size[g, 1]])
+                    m.geom_type[g] = mujoco.mjtGeom.mjGEOM_SPHERE
+                    m.geom_rbound[g] = m.geom_size[g, 0]
+                    m.geom_sameframe[g] = 0  # else mj_kinematics places it at the body's inertial frame
+        out[(g1, g2, f1, f2)] = m
+    return [out[(g1, g2, f1, f2)] for (g1, g2), (f1, f2) in zip(col.geom_ids, col.row_parts)]
+
+
+def _row_reference(models, q, col):
+    """``(d, from, to)`` of every row of ``col`` at ``q`` (:func:`_row_models`)."""
+    return [_reference(m, q, [pair])[0] for m, pair in zip(models, col.geom_ids)]
+
+
 @functools.cache
 def _shapes_controller():
     model = _shapes_model()
@@ -75,7 +107,8 @@ def _shapes_controller():
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
 def test_distances_match_mj_geomDistance(dtype):
     model, c, col = _shapes_controller()
-    assert len(col.geom_ids) == 21  # 15 pairs of the six bodies' geoms, 6 with the plane
+    assert len(set(col.geom_ids)) == 36  # 28 pairs of the eight bodies' geoms, 8 with the plane
+    assert len(col.geom_ids) == 36 + 2 * 8 * 5  # and 5 spheres along each capsule in each of its 8 pairs
     rng = np.random.default_rng(3)
     n = 48
     qs = np.concatenate(
@@ -93,15 +126,19 @@ def test_distances_match_mj_geomDistance(dtype):
         tolerance = {False: (1e-12, 1e-12, 1e-9), True: (1e-9, 2e-6, 1e-4)}
     else:
         tolerance = {False: (1e-6, 1e-6, 1e-5), True: (2e-5, 1e-3, 2e-2)}
-    radius = lambda g: model.geom_size[g, 0] if model.geom_type[g] in (2, 3) else 0.0  # sphere, capsule
+    models = _row_models(model, col)
+    radius = lambda m, g: m.geom_size[g, 0] if m.geom_type[g] in (2, 3) else 0.0  # sphere, capsule
     curved = lambda g: model.geom_type[g] in (4, 5)  # ellipsoid, cylinder
-    cores = _shapes_model()
-    for g in range(cores.ngeom):
-        if radius(g):
-            cores.geom_size[g, 0] = 0.0
+    cores = {}  # each row's model with its spheres' and capsules' radii removed
+    for m in models:
+        if id(m) not in cores:
+            cores[id(m)] = copy.deepcopy(m)
+            for g in range(m.ngeom):
+                cores[id(m)].geom_size[g, 0] = 0.0 if radius(m, g) else m.geom_size[g, 0]
     separated = swept = 0
     for k in range(n):
-        for i, ((g1, g2), (d, p1, p2)) in enumerate(zip(col.geom_ids, _reference(model, qs[k], col.geom_ids))):
+        for i, ((g1, g2), (d, p1, p2)) in enumerate(zip(col.geom_ids, _row_reference(models, qs[k], col))):
+            m = models[i]
             ours = dist.distance[k, i]
             tol_d, tol_p, tol_n = tolerance[bool(curved(g1) or curved(g2))]
             where = str((col.geom_pairs[i], k, ours, d))
@@ -117,8 +154,9 @@ def test_distances_match_mj_geomDistance(dtype):
                 # in contact: with the cores (the geoms with their radii removed) apart,
                 # the depth is exact, d = core distance − r_a − r_b (the distance to a
                 # convex set grows at rate 1 along its normal)
-                core = _reference(cores, qs[k], [(g1, g2)])[0][0] - radius(g1) - radius(g2)
-                if core > -(radius(g1) + radius(g2)) + 1e-3:
+                r = radius(m, g1) + radius(m, g2)
+                core = _reference(cores[id(m)], qs[k], [(g1, g2)])[0][0] - r
+                if core > -r + 1e-3:
                     swept += 1
                     assert abs(ours - core) < max(tol_d, 1e-6), where
                 else:  # the cores overlap: the depth is a bound
@@ -126,22 +164,11 @@ def test_distances_match_mj_geomDistance(dtype):
     assert separated > 600 and swept > 10, (separated, swept)
 
 
-# the shipped scene: the 3-joint arm, a pedestal, a ball and a block
-SCENE_PAIRS = [("link3", ["ball", "block", "pedestal", "link1"]), ("link2", ["ball", "block", "pedestal"])]
-
-
 @functools.cache
-def _scene_controller(with_collision=True, gain=0.5):
-    model = models.load("arm3_scene")
-    ctrl = qpjax.KinematicTreeController(model, dt=0.01)
-    ctrl.add_task("reach", qpjax.tasks.BodyPositionTask("tip"), priority=0)
-    ctrl.add_task("posture", qpjax.tasks.JointPositionTask(), priority=1, weight=1e-2)
-    ctrl.add_constraint("velocity", qpjax.constraints.JointVelocityConstraint())
-    ctrl.add_constraint("range", qpjax.constraints.JointPositionConstraint())
-    if with_collision:
-        ctrl.add_constraint("collision", CollisionAvoidanceConstraint(SCENE_PAIRS, gain=gain))
-    c = ctrl.build()
-    return model, c
+def _scene_controller(with_collision=True):
+    """The shipped scene (the 3-joint arm, a pedestal, a ball and a block) under
+    :func:`qpjax.scenarios.arm3_scene_controller`."""
+    return arm3_scene_controller(collision=with_collision)
 
 
 def test_rows_are_the_distance_derivative():
@@ -150,7 +177,9 @@ def test_rows_are_the_distance_derivative():
     float32 rows)."""
     model, c = _scene_controller()
     col = c.spec.constraints["collision"]
-    assert len(col.geom_ids) == 7
+    assert len(set(col.geom_ids)) == 7  # geom pairs; a capsule's samples add rows
+    assert len(col.geom_ids) == 7 + 7 * 5 + 5  # 7 capsule sides and link1's
+    models = _row_models(model, col)
     rng = np.random.default_rng(0)
     lowered = jax.jit(c.hierarchy)
     params = c.init_params(jnp.float32)
@@ -160,12 +189,12 @@ def test_rows_are_the_distance_derivative():
         q = rng.uniform(-1.5, 1.5, 3)
         h = lowered(params, c.make_data(jnp.asarray(q, jnp.float32)))
         G = np.asarray(h.inequalities[index].G)[:, : model.nv]
-        base = _reference(model, q, col.geom_ids)
+        base = _row_reference(models, q, col)
         for _ in range(3):
             v = rng.normal(size=3)
             eps = 1e-6
-            plus = _reference(model, q + eps * v, col.geom_ids)
-            minus = _reference(model, q - eps * v, col.geom_ids)
+            plus = _row_reference(models, q + eps * v, col)
+            minus = _row_reference(models, q - eps * v, col)
             for i in range(len(col.geom_ids)):
                 if base[i][0] <= 0:
                     continue
@@ -188,15 +217,18 @@ def test_detection_distance_and_switches_without_recompile():
     q = np.array([0.4, 0.9, 1.2])
     data = c.make_data(jnp.asarray(q, jnp.float32))
     index = list(c.spec.constraints).index("collision")
-    ref = np.array([d for d, _, _ in _reference(model, q, col.geom_ids)])
+    ref = np.array([d for d, _, _ in _row_reference(_row_models(model, col), q, col)])
     params = c.init_params(jnp.float32)
     for detection, minimum, gain in ((0.1, 0.01, 0.5), (0.2, 0.05, 0.8), (1.0, 0.0, 1.0)):
         p = dict(params)
         p["collision"] = p["collision"]._replace(
             detection_distance=jnp.float32(detection), minimum_distance=jnp.float32(minimum), gain=jnp.float32(gain)
         )
-        h = np.asarray(lowered(p, data).inequalities[index].h)
-        near = ref <= detection
+        rows = lowered(p, data).inequalities[index]
+        h = np.asarray(rows.h)
+        # a row whose distance the joints do not move (a sample on their axes) is dropped
+        still = np.abs(np.asarray(rows.G)).max(axis=1) <= 1e-6
+        near = (ref <= detection) & ~still
         assert near.any() and (~near).any() or detection == 1.0
         np.testing.assert_allclose(h[near], gain * (ref[near] - minimum) / 0.01, rtol=1e-4)
         assert np.all(np.isposinf(h[~near]))
@@ -247,6 +279,7 @@ def test_closed_loop_keeps_the_minimum_distance():
     assert _min_distances(model, qs_free[::5], col.geom_ids).min() < 0.0
 
 
+@pytest.mark.slow
 def test_gradient_through_the_constraint():
     """The command's derivative in ``minimum_distance`` where a collision row is
     active, against central differences of the jitted solve (float64)."""

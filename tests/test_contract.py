@@ -116,7 +116,7 @@ ARM = [
     # the forearm (geom 2) and the upright link1 (geom 0)
     (
         "CollisionAvoidanceConstraint",
-        lambda: C.CollisionAvoidanceConstraint(("link3", "link1")),
+        lambda: C.CollisionAvoidanceConstraint(("link3", "link1"), capsule_samples=0),
         "constraint",
         V,
         _distance_rows,

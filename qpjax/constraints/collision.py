@@ -100,6 +100,10 @@ def _geoms(m: mujoco.MjModel, names: GeomSet, groups) -> list[int]:
     return out
 
 
+def _is_capsule(m: mujoco.MjModel, g: int) -> bool:
+    return int(m.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+
+
 def _excluded(m: mujoco.MjModel, g1: int, g2: int) -> bool:
     """Whether MuJoCo's own body filter drops the pair: one rigid body (same weld),
     parent and child (unless one is welded to the world, or ``filterparent`` is
@@ -131,10 +135,18 @@ class CollisionAvoidanceConstraint(Constraint):
         groups: where a side names a body, only its geoms in these geom
             groups (None: all), e.g. ``(3,)`` for collision geoms beside
             visual meshes.
+        capsule_samples: spheres along each capsule with rows of their own (static; 0: none).
         max_iterations: of GJK per pair (static).
 
-    After ``add_constraint``, :attr:`geom_pairs` names the pairs (and
-    :attr:`geom_ids` gives their geom ids) in the order of the rows.
+    Rows: per pair, one for its closest points, and where a side is a
+    capsule, one for each of ``capsule_samples`` spheres of its radius spaced
+    along its segment (ends included) against the other geom: where the
+    capsule turns parallel to the other surface its closest point jumps along
+    it, and the part it leaves would approach unlimited. After
+    ``add_constraint`` (on the controller's copy,
+    ``controller.spec.constraints[name]``), per row in order: :attr:`geom_pairs`
+    (names), :attr:`geom_ids` and :attr:`row_parts` (``(f_a, f_b)``: None the
+    whole geom, ``f`` the sphere at ``f`` half-lengths along the capsule's z).
     """
 
     variables = (JOINT_VELOCITY,)
@@ -146,6 +158,7 @@ class CollisionAvoidanceConstraint(Constraint):
         detection_distance: float = 0.1,
         gain: float = 0.5,
         groups: Sequence[int] | None = None,
+        capsule_samples: int = 5,
         max_iterations: int = 32,
     ) -> None:
         if isinstance(pairs, tuple) and len(pairs) == 2 and all(isinstance(p, str) for p in pairs):
@@ -162,6 +175,9 @@ class CollisionAvoidanceConstraint(Constraint):
         self.minimum_distance, self.detection_distance, self.gain = minimum_distance, detection_distance, gain
         self.groups = None if groups is None else tuple(groups)
         self.max_iterations = int(max_iterations)
+        if capsule_samples < 0 or capsule_samples == 1:
+            raise ConfigurationError(f"capsule_samples must be 0 or at least 2 (the ends), got {capsule_samples}")
+        self.capsule_samples = int(capsule_samples)
 
     def bind(self, ctx: BuildContext) -> None:
         m = ctx.model
@@ -186,34 +202,56 @@ class CollisionAvoidanceConstraint(Constraint):
             if shapes[g2].kind == distance.PLANE:
                 raise ModelError(f"geoms {_geom_name(m, g1)!r} and {_geom_name(m, g2)!r} are both planes")
             ordered.append((g1, g2))
-        keys = {}
+        # rows: each pair's closest points, and spheres along a capsule against the other
+        # geom (where the capsule turns parallel to the other surface, its closest point
+        # jumps along it; the spheres' closest points move continuously)
+        along = np.linspace(-1.0, 1.0, self.capsule_samples) if self.capsule_samples > 1 else ()
+        parts = lambda g: (None, *along) if _is_capsule(m, g) else (None,)
+        rows = []
         for g1, g2 in ordered:
-            s1, s2 = shapes[g1], shapes[g2]
-            keys.setdefault((s1.kind, s2.kind, s1.mesh, s2.mesh), []).append((g1, g2))
-        self._groups, self.geom_pairs, self.geom_ids = [], [], []
+            rows += [(g1, g2, f, None) for f in parts(g1)]
+            rows += [(g1, g2, None, f) for f in parts(g2)[1:]]
+
+        def part(g, f):
+            """(shape, position and rotation in the body) of geom ``g`` (``f`` None), or
+            of the sphere at ``f`` half-lengths along its z (a capsule's)."""
+            shape, R = shapes[g], kinematics.quaternion_matrix(m.geom_quat[g])
+            pos = np.asarray(m.geom_pos[g], np.float64)
+            if f is not None:
+                pos = pos + R @ np.array([0.0, 0.0, f * shape.half[2]])
+                shape = shape._replace(kind=distance.POINT, half=np.zeros(3))
+            return shape, pos, R
+
+        keys = {}
+        for g1, g2, e1, e2 in rows:
+            s1, s2 = part(g1, e1)[0], part(g2, e2)[0]
+            keys.setdefault((s1.kind, s2.kind, s1.mesh, s2.mesh), []).append((g1, g2, e1, e2))
+        self._groups, self.geom_pairs, self.geom_ids, self.row_parts = [], [], [], []
         for (kind_a, kind_b, _, _), members in keys.items():
-            ga, gb = np.asarray([p[0] for p in members]), np.asarray([p[1] for p in members])
-            quat = lambda g: np.stack([kinematics.quaternion_matrix(m.geom_quat[i]) for i in g])
+            pa = [part(g1, e1) for g1, _, e1, _ in members]
+            pb = [part(g2, e2) for _, g2, _, e2 in members]
+            frames = lambda gs: np.asarray([ctx.body_frame_index(int(m.geom_bodyid[g])) for g in gs])
             self._groups.append(
                 _Group(
                     kind_a,
                     kind_b,
-                    shapes[int(ga[0])].vertices,
-                    shapes[int(gb[0])].vertices,
-                    np.asarray([ctx.body_frame_index(int(m.geom_bodyid[g])) for g in ga]),
-                    np.asarray([ctx.body_frame_index(int(m.geom_bodyid[g])) for g in gb]),
-                    np.asarray(m.geom_pos[ga], np.float64),
-                    quat(ga),
-                    np.asarray(m.geom_pos[gb], np.float64),
-                    quat(gb),
-                    np.stack([shapes[int(g)].half for g in ga]),
-                    np.stack([shapes[int(g)].half for g in gb]),
-                    np.asarray([shapes[int(g)].radius for g in ga]),
-                    np.asarray([shapes[int(g)].radius for g in gb]),
+                    pa[0][0].vertices,
+                    pb[0][0].vertices,
+                    frames([r[0] for r in members]),
+                    frames([r[1] for r in members]),
+                    np.stack([x[1] for x in pa]),
+                    np.stack([x[2] for x in pa]),
+                    np.stack([x[1] for x in pb]),
+                    np.stack([x[2] for x in pb]),
+                    np.stack([x[0].half for x in pa]),
+                    np.stack([x[0].half for x in pb]),
+                    np.asarray([x[0].radius for x in pa]),
+                    np.asarray([x[0].radius for x in pb]),
                 )
             )
-            self.geom_ids += [(int(a), int(b)) for a, b in members]
-            self.geom_pairs += [(_geom_name(m, int(a)), _geom_name(m, int(b))) for a, b in members]
+            self.geom_ids += [(int(g1), int(g2)) for g1, g2, _, _ in members]
+            self.row_parts += [(e1, e2) for _, _, e1, e2 in members]
+            self.geom_pairs += [(_geom_name(m, int(g1)), _geom_name(m, int(g2))) for g1, g2, _, _ in members]
 
     def default_params(self, ctx: BuildContext) -> CollisionAvoidanceParams:
         return CollisionAvoidanceParams(
