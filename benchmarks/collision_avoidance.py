@@ -21,7 +21,8 @@ inside an obstacle, some at the pedestal, which fold the forearm onto the
 base), and start at a fixed clear pose. Reported, by C MuJoCo
 (``mj_geomDistance`` over the pairs, every tick): the least distance over the
 run, the ticks (arm × tick) below ``d_min − 1 mm`` and below 0, the targets
-reached (tip within 1 cm at the end), among them those known reachable with
+reached (tip within 1 cm at the end; and so without ever coming within
+``d_min − 1 mm``), among them those known reachable with
 clearance (the controller without the constraint ends on them at least
 ``d_min`` clear), and the time per solve; then the
 controller's cost per solve at batch 1024, with and without the constraint.
@@ -170,6 +171,7 @@ def summarize(system, model, pairs, q_end, qs, targets, extra, clear=None):
         ticks_below_margin=int(np.sum(least < MINIMUM - 1e-3)),
         ticks_in_contact=int(np.sum(least < 0.0)),
         reached=int(np.sum(err <= REACHED)),
+        reached_keeping_margin=int(np.sum((err <= REACHED) & (least.min(axis=0) >= MINIMUM - 1e-3))),
         median_tip_error_mm=float(np.median(err) * 1e3),
         **extra,
     )
@@ -227,7 +229,8 @@ def main(argv=None):
             f"{env['device']}, {env['date']}; `benchmarks/collision_avoidance.py`, {args.arms} tip targets × "
             f"{args.ticks} ticks of {DT} s on `arm3_scene`, {len(pairs)} geom pairs, d_min {MINIMUM * 1e3:.0f} mm, "
             f"detection {DETECTION * 1e3:.0f} mm, damper gain {DAMPER_GAIN}. Distances by C MuJoCo's "
-            f"`mj_geomDistance` at every tick; reached: tip within {REACHED * 1e3:.0f} mm at the end. "
+            f"`mj_geomDistance` at every tick; reached: tip within {REACHED * 1e3:.0f} mm at the end; margin "
+            "kept: and never below d_min − 1 mm on the way. "
             "Clear: the targets the controller without the constraint reaches at a final pose at least d_min "
             "clear of every pair (reachable with clearance; the rest lie in, or too near, an obstacle).",
             "",
@@ -241,6 +244,7 @@ def main(argv=None):
                 ("ticks below d_min − 1 mm", "ticks_below_margin", "d"),
                 ("ticks in contact", "ticks_in_contact", "d"),
                 ("reached", "reached", "d"),
+                ("reached, margin kept", "reached_keeping_margin", "d"),
                 ("reached of the clear", "reached_of_clear", "d"),
                 ("median tip error mm", "median_tip_error_mm", ".1f"),
                 ("solver failures", "solver_failures", "d"),

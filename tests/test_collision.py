@@ -328,3 +328,40 @@ def test_bad_pairs_are_refused_early():
     ctrl.add_task("posture", qpjax.tasks.JointPositionTask())
     with pytest.raises(ModelError, match="'ground' is a hfield"):
         ctrl.add_constraint("collision", CollisionAvoidanceConstraint([("s", "ground")]))
+
+
+def test_bad_numbers_give_a_status_and_a_safe_command():
+    """NaN margins, an arm deep inside the ball (rows that no velocity within the
+    limits meets) and a NaN state: finite commands, never a ``SOLUTION_FOUND``
+    whose command breaks a collision row; a NaN param or state is never solved."""
+    model, c = _scene_controller()
+    col = c.spec.constraints["collision"]
+    index = list(c.spec.constraints).index("collision")
+    solve, lowered = jax.jit(c.solve), jax.jit(c.hierarchy)
+    params = c.init_params(jnp.float32)
+    inside = jnp.asarray([0.45, -0.3, 0.6], jnp.float32)  # forearm 4 cm into the ball
+    clear = jnp.asarray([0.0, -0.3, 0.6], jnp.float32)
+    nan = dict(params)
+    nan["collision"] = params["collision"]._replace(minimum_distance=jnp.float32(np.nan))
+    far = dict(params)
+    far["collision"] = params["collision"]._replace(
+        detection_distance=jnp.float32(np.inf), minimum_distance=jnp.float32(0.3)
+    )
+    cases = [
+        (params, inside, "inside"),
+        (nan, clear, "nan param"),
+        (far, clear, "every row on, d_min beyond every pair"),
+        (params, jnp.asarray([np.nan, 0.0, 0.0], jnp.float32), "nan state"),
+    ]
+    for p, q, what in cases:
+        data = c.make_data(q)
+        cmd = solve(p, data)
+        v = np.asarray(cmd.joint_velocity)
+        assert np.all(np.isfinite(v)), what
+        if what.startswith("nan"):
+            assert int(cmd.status) != int(qpjax.Status.SOLUTION_FOUND), what
+        if int(cmd.status) == int(qpjax.Status.SOLUTION_FOUND):
+            rows = lowered(p, data).inequalities[index]
+            G, h = np.asarray(rows.G)[:, : model.nv], np.asarray(rows.h)
+            assert np.all(G @ v <= h + 1e-3 * (1 + np.abs(h))), what
+    assert len(col.geom_ids) == 47
