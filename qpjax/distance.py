@@ -159,30 +159,31 @@ def _closest_on_simplex(P: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.A
     """The point of ``conv{P_i : mask_i}`` nearest the origin, as barycentric
     weights ``λ (4,)`` and the vertices it needs (``mask (4,)``): the nearest of
     every face's affine projection that lies in the face (each such projection
-    is a point of the hull, and the nearest point projects onto its own face)."""
+    is a point of the hull, and the nearest point projects onto its own face).
+    The faces of one size are computed together (one vmapped block per size)."""
     eps = jnp.finfo(P.dtype).eps
     lams, oks, norms = [], [], []
-    for s in _SUBSETS:
-        Q = P[np.asarray(s)]
-        if len(s) == 1:
-            lam = jnp.ones(1, P.dtype)
-            ok = True
+    for k in range(1, 5):
+        idx = np.asarray([s for s in _SUBSETS if len(s) == k])  # (S, k)
+        Q = P[idx]  # (S, k, 3)
+        if k == 1:
+            lam = jnp.ones((len(idx), 1), P.dtype)
+            ok = jnp.ones(len(idx), bool)
         else:
-            D = Q[1:] - Q[0]
-            G = D @ D.T
-            mu, det = _solve_gram(G, -D @ Q[0])
-            lam = jnp.concatenate([1.0 - jnp.sum(mu, keepdims=True), mu])
-            scale = jnp.trace(G) ** (len(s) - 1)
-            ok = (det > eps * scale) & jnp.all(lam >= 0)
-        ok = ok & jnp.all(mask[np.asarray(s)])
-        x = lam @ Q
-        full = jnp.zeros(4, P.dtype).at[np.asarray(s)].set(lam)
-        lams.append(full)
+            D = Q[:, 1:] - Q[:, :1]  # (S, k − 1, 3)
+            G = jnp.einsum("sij,skj->sik", D, D)
+            mu, det = jax.vmap(_solve_gram)(G, -jnp.einsum("sij,sj->si", D, Q[:, 0]))
+            lam = jnp.concatenate([1.0 - jnp.sum(mu, axis=1, keepdims=True), mu], axis=1)
+            scale = jnp.trace(G, axis1=1, axis2=2) ** (k - 1)
+            ok = (det > eps * scale) & jnp.all(lam >= 0, axis=1)
+        ok = ok & jnp.all(mask[idx], axis=1)
+        x = jnp.einsum("sk,skj->sj", lam, Q)
+        lams.append(jnp.zeros((len(idx), 4), P.dtype).at[np.arange(len(idx))[:, None], idx].set(lam))
         oks.append(ok)
-        norms.append(x @ x)
-    oks, norms = jnp.stack(oks), jnp.stack(norms)
+        norms.append(jnp.sum(x * x, axis=1))
+    oks, norms = jnp.concatenate(oks), jnp.concatenate(norms)
     best = jnp.argmin(jnp.where(oks, norms, jnp.inf))
-    lam = jnp.stack(lams)[best]
+    lam = jnp.concatenate(lams)[best]
     used = jnp.asarray(np.array([[i in s for i in range(4)] for s in _SUBSETS]))[best]
     return lam, used
 

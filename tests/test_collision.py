@@ -18,7 +18,7 @@ from qpjax import models
 from qpjax.constraints import CollisionAvoidanceConstraint
 from qpjax.context import State
 from qpjax.errors import ConfigurationError, ModelError
-from qpjax.scenarios import arm3_scene_controller
+from qpjax.scenarios import ARM3_SCENE_PAIRS, arm3_scene_controller
 
 # eight bodies, each on three slides and three hinges (chain kinematics), with one
 # geom of every kind at an offset in its body, and a tilted plane in the world
@@ -365,3 +365,53 @@ def test_bad_numbers_give_a_status_and_a_safe_command():
             G, h = np.asarray(rows.G)[:, : model.nv], np.asarray(rows.h)
             assert np.all(G @ v <= h + 1e-3 * (1 + np.abs(h))), what
     assert len(col.geom_ids) == 47
+
+
+@pytest.mark.slow
+def test_torque_controller_keeps_the_rows_on_the_next_velocity():
+    """With joint forces the rows act on the next velocity ``q̇ + dt M⁻¹ τ``
+    (C MuJoCo's mass matrix): an arm moving towards the ball at 1.2× what the
+    damper allows is braked by the torque it is commanded; the same arm
+    without the constraint (torque target 0) keeps its velocity and breaks the
+    row. At 1.5× the brake needs 41 N·m of a 20 N·m joint: no solution, and the
+    command is the bias force alone."""
+    model = models.load("arm3_scene")
+    built = {}
+    for collision in (True, False):
+        ctrl = qpjax.KinematicTreeController(model, dt=0.01, force_output=True)
+        ctrl.add_task("torque", qpjax.tasks.JointForceTask(), priority=0)
+        if collision:
+            ctrl.add_constraint("collision", CollisionAvoidanceConstraint(ARM3_SCENE_PAIRS))
+        built[collision] = ctrl.build()
+    c = built[True]
+    index = list(c.spec.constraints).index("collision")
+    q = np.array([0.9, -0.3, 0.2])  # the arm 4.4 cm from the ball
+    params = c.init_params(jnp.float64)
+    rows = jax.jit(c.hierarchy)(params, c.make_data(jnp.asarray(q)))
+    G, h = np.asarray(rows.inequalities[index].G)[:, : model.nv], np.asarray(rows.inequalities[index].h)
+    i = int(np.argmin(np.where(np.isfinite(h), h, np.inf)))
+    fast = c.make_data(jnp.asarray(q), jnp.asarray(1.5 * h[i] * G[i] / (G[i] @ G[i])))
+    qvel = 1.2 * h[i] * G[i] / (G[i] @ G[i])  # G_i q̇ = 1.2 h_i
+    data = c.make_data(jnp.asarray(q), jnp.asarray(qvel))
+    G = np.asarray(jax.jit(c.hierarchy)(params, data).inequalities[index].G)[:, : model.nv]
+    h = np.asarray(jax.jit(c.hierarchy)(params, data).inequalities[index].h)
+    d = mujoco.MjData(model)
+    d.qpos[:], d.qvel[:] = q, qvel
+    mujoco.mj_forward(model, d)
+    M = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, d, M)
+    for collision, ctrl in built.items():
+        cmd = jax.jit(ctrl.solve)(ctrl.init_params(jnp.float64), data)
+        assert int(cmd.status) == int(qpjax.Status.SOLUTION_FOUND)
+        tau = np.asarray(cmd.joint_force) - d.qfrc_bias  # the command includes the bias force
+        v_next = qvel + 0.01 * np.linalg.solve(M, tau)
+        np.testing.assert_allclose(np.asarray(cmd.joint_velocity), v_next, atol=1e-8)
+        if collision:
+            assert np.all(G @ v_next <= h + 1e-6)
+        else:
+            assert G[i] @ v_next > h[i] * 1.15
+    cmd = jax.jit(c.solve)(params, fast)
+    assert int(cmd.status) == int(qpjax.Status.NO_SOLUTION)
+    d.qvel[:] = np.asarray(fast.qvel)
+    mujoco.mj_forward(model, d)
+    np.testing.assert_allclose(np.asarray(cmd.joint_force), d.qfrc_bias, atol=1e-8)
