@@ -25,7 +25,10 @@ reached (tip within 1 cm at the end; and so without ever coming within
 ``d_min − 1 mm``), among them those known reachable with
 clearance (the controller without the constraint ends on them at least
 ``d_min`` clear), and the time per solve; then the
-controller's cost per solve at batch 1024, with and without the constraint.
+controller's cost per solve at batch 1024, with and without the constraint;
+and exploration: uniformly random actions on ``ArmReach("arm3_scene")``, from
+raw torques and through the action layer with the scene's collision
+avoidance, the steps that end in contact.
 
     python -m benchmarks.collision_avoidance              # 128 targets, 300 ticks
     python -m benchmarks.collision_avoidance --arms 16 --ticks 100 --quick
@@ -179,6 +182,46 @@ def summarize(system, model, pairs, q_end, qs, targets, extra, clear=None):
     return row, (err <= REACHED) & (least[-1] >= MINIMUM)
 
 
+def exploration(envs: int, steps: int, seed: int) -> list[dict]:
+    """Uniformly random actions, as a policy explores at first, on ``ArmReach("arm3_scene")``
+    from raw torques and through the action layer (``ArmReachTwist``, with the scene's
+    collision avoidance): steps that end with a link inside an obstacle or link1
+    (``metrics["contact"]``), over ``envs`` episodes of ``steps`` steps."""
+    from qpjax.envs import make_core
+
+    rows = []
+    for name in ("ArmReach", "ArmReachTwist"):
+        env = make_core(name, robot="arm3_scene")
+        keys = jax.random.split(jax.random.PRNGKey(seed), envs)
+
+        @jax.jit
+        def run(keys, env=env):
+            state = jax.vmap(env.reset)(keys)
+
+            def tick(state, key):
+                a = jax.random.uniform(key, (envs, env.action_size), minval=-1.0, maxval=1.0)
+                state = jax.vmap(env.step)(state, a)
+                return state, (state.metrics["contact"], state.metrics.get("qp_solved", jnp.ones(envs)))
+
+            return jax.lax.scan(tick, state, jax.random.split(keys[0], steps))[1]
+
+        t0 = time.perf_counter()
+        contact, solved = jax.block_until_ready(run(keys))
+        contact, solved = np.asarray(contact), np.asarray(solved)
+        row = dict(
+            env=name + ("" if name == "ArmReach" else " (collision avoidance in the layer)"),
+            episodes=envs,
+            steps=steps,
+            contact_steps=int(contact.sum()),
+            episodes_with_contact=int(np.sum(contact.max(axis=0) > 0)),
+            qp_solved=float(solved.mean()),
+            wall_s=time.perf_counter() - t0,
+        )
+        print(row, flush=True)
+        rows.append(row)
+    return rows
+
+
 def cost_per_solve(batch: int) -> list[dict]:
     """µs per solve at ``batch`` (jit(vmap(solve)), float32), with and without the constraint."""
     rows = []
@@ -209,13 +252,14 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--batch", type=int, default=1024, help="batch of the cost-per-solve timing")
     ap.add_argument("--systems", default="qpjax,qpjax-free,mink", help="comma-separated: qpjax, qpjax-free, mink")
+    ap.add_argument("--explore", type=int, default=64, help="episodes of random actions (0: none)")
     ap.add_argument("--quick", action="store_true", help="print, write no results file")
     args = ap.parse_args(argv)
     model, c = arm3_scene_controller(dt=DT)
     pairs = list(dict.fromkeys(c.spec.constraints["collision"].geom_ids))  # the geom pairs (a capsule has end rows)
     q0, targets = draw(args.arms, args.seed)
     env = environment()
-    rows, cost = [], []
+    rows, cost, explore = [], [], []
     runs = {
         "qpjax": ("qpjax (float32), collision avoidance", lambda: qpjax_run(q0, targets, args.ticks)),
         "qpjax-free": ("qpjax (float32), no collision constraint", lambda: qpjax_run(q0, targets, args.ticks, False)),
@@ -262,6 +306,24 @@ def main(argv=None):
                     ("compile s", "compile_s", ".1f"),
                 ],
             )
+        if explore:
+            lines += [
+                "",
+                'Exploration: uniformly random actions on `ArmReach(robot="arm3_scene")` (the physics lets the '
+                "arm pass through the obstacles), steps that end with a link inside one or in link1:",
+                "",
+            ]
+            lines += markdown_table(
+                explore,
+                [
+                    ("env", "env", "s"),
+                    ("episodes", "episodes", "d"),
+                    ("steps each", "steps", "d"),
+                    ("steps in contact", "contact_steps", "d"),
+                    ("episodes with contact", "episodes_with_contact", "d"),
+                    ("QP solved", "qp_solved", ".4f"),
+                ],
+            )
         payload = {
             "environment": env,
             "arms": args.arms,
@@ -270,6 +332,7 @@ def main(argv=None):
             "pairs": list(dict.fromkeys(c.spec.constraints["collision"].geom_pairs)),
             "rows": rows,
             "cost_per_solve": cost,
+            "exploration": explore,
         }
         if args.quick:
             print("\n".join(lines))
@@ -290,6 +353,9 @@ def main(argv=None):
         rows.append(row)
         report()
     cost += cost_per_solve(args.batch)
+    report()
+    if args.explore:
+        explore += exploration(args.explore, 200, args.seed)
     print("\n".join(report()))
 
 

@@ -2,7 +2,8 @@
 form), the QP action layer, and their Gymnasium faces.
 
 ==================================  ==========================================
-``ArmReach``                        Panda (or ``robot="arm3"``), joint-torque actions (``arm_reach.py``)
+``ArmReach``                        Panda (or ``robot="arm3"``; ``"arm3_scene"``: among
+                                    obstacles), joint-torque actions (``arm_reach.py``)
 ``AUVStationKeeping``               8-thruster ROV, thrust actions (``auv_station_keeping.py``)
 ``EnvState``                        the cores' state, brax's field names (``state.py``;
                                     ``State`` is its deprecated former name)

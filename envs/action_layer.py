@@ -13,7 +13,9 @@ applied (arm: zero joint velocity with gravity compensation; AUV: zero thrust).
 * :class:`ArmTwistLayer` — action ``a ∈ [-1, 1]^(6+k)``: the tool site's twist
   ``[v; ω] = [0.5 m/s · a₀:₃; 1.5 rad/s · a₃:₆]`` (world frame; a position-reach
   env such as ``ArmReach("arm3")`` takes ``v`` only, ``a ∈ [-1, 1]^(3+k)``) at level 0, a
-  posture at level 1, hard joint position, velocity and torque limits; the
+  posture at level 1, hard joint position, velocity and torque limits (and
+  with an env's obstacles, :attr:`ArmReach.obstacle_pairs`, collision
+  avoidance, margin 1 cm); the
   last ``k`` entries (optional) are log-weights of named tasks,
   ``w = w₀ · exp(2 a)``.
 * :class:`AUVVelocityLayer` — action ``a ∈ [-1, 1]⁴``: level 0 keeps the
@@ -72,6 +74,8 @@ class ArmTwistLayer:
         ctrl.add_constraint("position", constraints.JointPositionConstraint())
         ctrl.add_constraint("velocity", constraints.JointVelocityConstraint())
         ctrl.add_constraint("torque", constraints.JointForceConstraint())
+        if env.obstacle_pairs is not None:
+            ctrl.add_constraint("collision", constraints.CollisionAvoidanceConstraint(env.obstacle_pairs))
         self.controller = ctrl.build()
         unknown = [n for n in log_weights if n not in ("posture", "damping")]
         if unknown:

@@ -1,9 +1,14 @@
 """ArmReach: a shipped arm with torque actuators reaches random poses of its tool site.
 
-Two robots (``robot=``): ``"panda"`` (default), the 7-DoF Panda reaching TCP
+Robots (``robot=``): ``"panda"`` (default), the 7-DoF Panda reaching TCP
 *poses* (site ``tcp``); ``"arm3"``, the 3-joint test arm reaching *positions* of
 its site ``tip`` (3 joints cannot also set an orientation) — the CPU-sized
-version of the task.
+version of the task; ``"arm3_scene"``, the same arm among obstacles (a
+pedestal, a ball, a block: ``arm3_scene.xml``), through which the physics lets
+it pass (its geoms do not collide) while ``metrics["contact"]`` counts the
+steps that end with a link inside one (or in link1; the pairs of
+:data:`OBSTACLE_PAIRS`, by :func:`qpjax.distance.least_distance`, at the geom
+poses of the step's last physics substep, as the observation's site pose).
 
 Pure JAX core in brax / MuJoCo Playground form: ``reset(rng) -> EnvState``,
 ``step(state, action) -> EnvState``; jit and vmap it.
@@ -38,16 +43,21 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
-from qpjax import kinematics, models, rotation
+from qpjax import distance, kinematics, models, rotation
+from qpjax.constraints.collision import geom_pair_ids
 from qpjax.envs.common import TaskEnv, control_steps, finish_step
 from qpjax.envs.state import EnvState
 from qpjax.errors import ConfigurationError
+from qpjax.scenarios import ARM3_SCENE_PAIRS
 
 SUCCESS_POSITION = 0.01  # m
 SUCCESS_ORIENTATION = 0.1  # rad
 PRECISION_SCALE = 0.02  # m, of the precision bonus
 # robot -> (shipped model, tool site, whether the target includes an orientation)
-ROBOTS = {"panda": ("panda", "tcp", True), "arm3": ("arm3", "tip", False)}
+ROBOTS = {"panda": ("panda", "tcp", True), "arm3": ("arm3", "tip", False), "arm3_scene": ("arm3_scene", "tip", False)}
+# robot -> the geom pairs whose contact is counted (``metrics["contact"]``) and that
+# an action layer keeps apart
+OBSTACLE_PAIRS = {"arm3_scene": ARM3_SCENE_PAIRS}
 
 
 class ArmReach(TaskEnv):
@@ -95,6 +105,12 @@ class ArmReach(TaskEnv):
         self.q_high = jnp.asarray(self.model.jnt_range[:, 1])
         self.torque_max = jnp.asarray(self.model.actuator_ctrlrange[:, 1])
         self.action_scale = self.torque_max
+        self.obstacle_pairs = OBSTACLE_PAIRS.get(robot)
+        self._least_distance = (
+            None
+            if self.obstacle_pairs is None
+            else distance.least_distance(self.model, geom_pair_ids(self.model, self.obstacle_pairs))
+        )
 
     @property
     def observation_size(self) -> int:
@@ -126,6 +142,8 @@ class ArmReach(TaskEnv):
             "success": zero,
             "success_now": zero,
         }
+        if self._least_distance is not None:
+            metrics["contact"] = zero
         return EnvState(data, obs, zero, zero, metrics, info)
 
     def step_command(self, state: EnvState, torque: jax.Array) -> EnvState:
@@ -139,7 +157,11 @@ class ArmReach(TaskEnv):
         reward = -ep - 0.2 * er - 1e-3 * jnp.sum((torque / self.torque_max) ** 2) + success
         if self.precision_bonus:
             reward = reward + self.precision_bonus * (1.0 - jnp.tanh(ep / PRECISION_SCALE))
-        return finish_step(state, data, info, obs, reward, ep, er, success, self.episode_steps)
+        out = finish_step(state, data, info, obs, reward, ep, er, success, self.episode_steps)
+        if self._least_distance is None:
+            return out
+        contact = (self._least_distance(data.geom_xpos, data.geom_xmat) < 0).astype(ep.dtype)
+        return out.replace(metrics=dict(out.metrics, contact=contact))
 
     def errors(self, data: mjx.Data, info: dict):
         """``(e_p, e_r)``: position error ``p* − p`` and orientation error ``log(R* Rᵀ)``

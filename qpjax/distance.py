@@ -321,3 +321,28 @@ def signed_distance(
     pa, pb = a.pos + a.rot @ local_a, b.pos + b.rot @ local_b
     d = n @ (pb - pa) - a.radius - b.radius
     return Distance(d, pa + a.radius * n, pb - b.radius * n, n)
+
+
+def least_distance(model: mujoco.MjModel, pairs) -> "callable":
+    """``f(geom_xpos (ngeom, 3), geom_xmat (ngeom, 9)) -> ()``: the least signed
+    distance over the geom id ``pairs`` (static) at the geoms' world poses, as
+    an ``mjx.Data`` carries them after its kinematics."""
+    shapes = {g: geom_shape(model, g) for pair in pairs for g in pair}
+    ordered = [(b, a) if shapes[b].kind == PLANE else (a, b) for a, b in pairs]
+
+    def f(geom_xpos: jax.Array, geom_xmat: jax.Array) -> jax.Array:
+        core = lambda g: Core(
+            geom_xpos[g],
+            geom_xmat[g].reshape(3, 3),
+            jnp.asarray(shapes[g].half, geom_xpos.dtype),
+            jnp.asarray(shapes[g].radius, geom_xpos.dtype),
+        )
+        d = [
+            signed_distance(
+                shapes[a].kind, core(a), shapes[b].kind, core(b), shapes[a].vertices, shapes[b].vertices
+            ).distance
+            for a, b in ordered
+        ]
+        return jnp.min(jnp.stack(d))
+
+    return f

@@ -415,3 +415,44 @@ def test_torque_controller_keeps_the_rows_on_the_next_velocity():
     d.qvel[:] = np.asarray(fast.qvel)
     mujoco.mj_forward(model, d)
     np.testing.assert_allclose(np.asarray(cmd.joint_force), d.qfrc_bias, atol=1e-8)
+
+
+@pytest.mark.slow
+def test_arm_reach_scene_counts_contacts_and_the_layer_keeps_clear():
+    """``ArmReach("arm3_scene")``: ``metrics["contact"]`` is C MuJoCo's least
+    ``mj_geomDistance`` over the scene's pairs below 0; with random actions,
+    raw torques drive links into the obstacles and the action layer (its
+    collision avoidance) never does."""
+    from qpjax.envs import make_core
+
+    model = models.load("arm3_scene")
+    pairs = CollisionAvoidanceConstraint(ARM3_SCENE_PAIRS)
+    ctrl = qpjax.KinematicTreeController(model, dt=0.01)
+    ctrl.add_task("posture", qpjax.tasks.JointPositionTask())
+    ctrl.add_constraint("collision", pairs)
+    ids = list(dict.fromkeys(ctrl.build().spec.constraints["collision"].geom_ids))
+    envs, steps = 8, 80
+    for name in ("ArmReach", "ArmReachTwist"):
+        env = make_core(name, robot="arm3_scene")
+
+        @jax.jit
+        def run(key, env=env):
+            state = jax.vmap(env.reset)(jax.random.split(key, envs))
+
+            def tick(state, k):
+                a = jax.random.uniform(k, (envs, env.action_size), minval=-1.0, maxval=1.0)
+                state = jax.vmap(env.step)(state, a)
+                return state, (state.metrics["contact"], state.pipeline_state.qpos)
+
+            return jax.lax.scan(tick, state, jax.random.split(key, steps))[1]
+
+        contact, qs = (np.asarray(a) for a in run(jax.random.PRNGKey(0)))
+        least = _min_distances(model, qs.astype(np.float64), ids)
+        # the env's geom poses are those its last 2 ms physics substep started from (as
+        # its observation's): no verdict within the 3 mm a link moves in one substep
+        sure = np.abs(least) > 3e-3
+        np.testing.assert_array_equal((contact > 0)[sure], (least < 0)[sure])
+        if name == "ArmReach":
+            assert contact.sum() > 0
+        else:
+            assert contact.sum() == 0 and least.min() >= 0.01 - 1e-3, least.min()

@@ -120,6 +120,20 @@ def _excluded(m: mujoco.MjModel, g1: int, g2: int) -> bool:
     return ((min(b1, b2) << 16) + max(b1, b2)) in signatures
 
 
+def geom_pair_ids(m: mujoco.MjModel, pairs, groups=None) -> list[tuple[int, int]]:
+    """The geom id pairs that ``pairs`` (sides as in :class:`CollisionAvoidanceConstraint`)
+    name, each once, without those MuJoCo's body filter drops."""
+    chosen, seen = [], set()
+    for side_a, side_b in pairs:
+        for g1 in _geoms(m, side_a, groups):
+            for g2 in _geoms(m, side_b, groups):
+                key = (min(g1, g2), max(g1, g2))
+                if g1 != g2 and key not in seen and not _excluded(m, g1, g2):
+                    seen.add(key)
+                    chosen.append((g1, g2))
+    return chosen
+
+
 class CollisionAvoidanceConstraint(Constraint):
     """Keep geom pairs apart: one velocity-damper row per pair (module docstring).
 
@@ -181,14 +195,7 @@ class CollisionAvoidanceConstraint(Constraint):
 
     def bind(self, ctx: BuildContext) -> None:
         m = ctx.model
-        chosen, seen = [], set()
-        for side_a, side_b in self.pairs:
-            for g1 in _geoms(m, side_a, self.groups):
-                for g2 in _geoms(m, side_b, self.groups):
-                    key = (min(g1, g2), max(g1, g2))
-                    if g1 != g2 and key not in seen and not _excluded(m, g1, g2):
-                        seen.add(key)
-                        chosen.append((g1, g2))
+        chosen = geom_pair_ids(m, self.pairs, self.groups)
         if not chosen:
             raise ConfigurationError(
                 f"pairs {self.pairs} give no geom pair: each side names no geom, or MuJoCo's body filter "
