@@ -248,7 +248,7 @@ def test_layer_arguments_are_checked_early():
         envs.ArmReach(control_dt=0.003)
     with pytest.raises(ValueError, match="unknown env 'Nope'"):
         envs.make_core("Nope")
-    with pytest.raises(ValueError, match="robot must be one of \\['arm3', 'panda'\\], got 'ur5'"):
+    with pytest.raises(ValueError, match="robot must be one of \\['arm3', 'arm3_scene', 'panda'\\], got 'ur5'"):
         envs.ArmReach(robot="ur5")
 
 

@@ -120,7 +120,9 @@ def _excluded(m: mujoco.MjModel, g1: int, g2: int) -> bool:
     return ((min(b1, b2) << 16) + max(b1, b2)) in signatures
 
 
-def geom_pair_ids(m: mujoco.MjModel, pairs, groups=None) -> list[tuple[int, int]]:
+def geom_pair_ids(
+    m: mujoco.MjModel, pairs: Sequence[tuple[GeomSet, GeomSet]], groups: Sequence[int] | None = None
+) -> list[tuple[int, int]]:
     """The geom id pairs that ``pairs`` (sides as in :class:`CollisionAvoidanceConstraint`)
     name, each once, without those MuJoCo's body filter drops."""
     chosen, seen = [], set()
