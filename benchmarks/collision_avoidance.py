@@ -47,6 +47,7 @@ import mujoco
 import numpy as np
 
 from benchmarks.common import environment, markdown_table, save, status_lines, time_jax
+from qpjax.envs.common import VIOLATIONS
 from qpjax.scenarios import arm3_scene_controller
 
 DT = 0.01
@@ -179,14 +180,31 @@ def summarize(system, model, pairs, q_end, qs, targets, extra, clear=None):
         **extra,
     )
     print(row, flush=True)
-    return row, (err <= REACHED) & (least[-1] >= MINIMUM)
+    per_target = dict(error_mm=err * 1e3, least_mm=least.min(axis=0) * 1e3)
+    return row, (err <= REACHED) & (least[-1] >= MINIMUM), per_target
+
+
+def reached_by_one(per_target: dict, a: str, b: str, free: str) -> list[dict]:
+    """The targets one of systems ``a`` and ``b`` reaches and the other does not: each
+    system's tip error at the end and least distance on the way, and the tip error
+    of ``free`` (the controller without the constraint) there."""
+    ra, rb = per_target[a]["error_mm"] <= REACHED * 1e3, per_target[b]["error_mm"] <= REACHED * 1e3
+    rows = []
+    for i in np.flatnonzero(ra != rb):
+        row = dict(target=int(i), reached_by=a if ra[i] else b)
+        for key, name in ((a, "a"), (b, "b"), (free, "free")):
+            row[f"{name}_error_mm"] = float(per_target[key]["error_mm"][i])
+            row[f"{name}_least_mm"] = float(per_target[key]["least_mm"][i])
+        rows.append(row)
+    return rows
 
 
 def exploration(envs: int, steps: int, seed: int) -> list[dict]:
     """Uniformly random actions, as a policy explores at first, on ``ArmReach("arm3_scene")``
     from raw torques and through the action layer (``ArmReachTwist``, with the scene's
     collision avoidance): steps that end with a link inside an obstacle or link1
-    (``metrics["contact"]``), over ``envs`` episodes of ``steps`` steps."""
+    (``metrics["contact"]``) and with a hard limit broken (the env's other
+    violation metrics), over ``envs`` episodes of ``steps`` steps."""
     from qpjax.envs import make_core
 
     rows = []
@@ -201,19 +219,23 @@ def exploration(envs: int, steps: int, seed: int) -> list[dict]:
             def tick(state, key):
                 a = jax.random.uniform(key, (envs, env.action_size), minval=-1.0, maxval=1.0)
                 state = jax.vmap(env.step)(state, a)
-                return state, (state.metrics["contact"], state.metrics.get("qp_solved", jnp.ones(envs)))
+                m = state.metrics
+                return state, ({k: m[k] for k in VIOLATIONS}, m.get("qp_solved", jnp.ones(envs)))
 
             return jax.lax.scan(tick, state, jax.random.split(keys[0], steps))[1]
 
         t0 = time.perf_counter()
-        contact, solved = jax.block_until_ready(run(keys))
-        contact, solved = np.asarray(contact), np.asarray(solved)
+        violations, solved = jax.device_get(run(keys))
+        contact = violations["contact"]
         row = dict(
             env=name + ("" if name == "ArmReach" else " (collision avoidance in the layer)"),
             episodes=envs,
             steps=steps,
             contact_steps=int(contact.sum()),
             episodes_with_contact=int(np.sum(contact.max(axis=0) > 0)),
+            range_steps=int(violations["range_violation"].sum()),
+            velocity_steps=int(violations["velocity_violation"].sum()),
+            saturation_steps=int(violations["saturation"].sum()),
             qp_solved=float(solved.mean()),
             wall_s=time.perf_counter() - t0,
         )
@@ -259,7 +281,7 @@ def main(argv=None):
     pairs = list(dict.fromkeys(c.spec.constraints["collision"].geom_ids))  # the geom pairs (a capsule has end rows)
     q0, targets = draw(args.arms, args.seed)
     env = environment()
-    rows, cost, explore = [], [], []
+    rows, cost, explore, one_only = [], [], [], []
     runs = {
         "qpjax": ("qpjax (float32), collision avoidance", lambda: qpjax_run(q0, targets, args.ticks)),
         "qpjax-free": ("qpjax (float32), no collision constraint", lambda: qpjax_run(q0, targets, args.ticks, False)),
@@ -296,6 +318,26 @@ def main(argv=None):
             ],
         )
         lines += status_lines(rows)
+        if one_only:
+            lines += [
+                "",
+                "Targets one of qpjax (collision avoidance) and mink reaches and the other does not: tip error "
+                "at the end and least distance on the way of each, and of qpjax without the constraint:",
+                "",
+            ]
+            lines += markdown_table(
+                one_only,
+                [
+                    ("target", "target", "d"),
+                    ("reached by", "reached_by", "s"),
+                    ("qpjax error mm", "a_error_mm", ".1f"),
+                    ("qpjax least mm", "a_least_mm", ".1f"),
+                    ("mink error mm", "b_error_mm", ".1f"),
+                    ("mink least mm", "b_least_mm", ".1f"),
+                    ("unconstrained error mm", "free_error_mm", ".1f"),
+                    ("unconstrained least mm", "free_least_mm", ".1f"),
+                ],
+            )
         if cost:
             lines += ["", f"Cost per solve, batch {args.batch} (`jit(vmap(solve))`, float32):", ""]
             lines += markdown_table(
@@ -310,7 +352,9 @@ def main(argv=None):
             lines += [
                 "",
                 'Exploration: uniformly random actions on `ArmReach(robot="arm3_scene")` (the physics lets the '
-                "arm pass through the obstacles), steps that end with a link inside one or in link1:",
+                "arm pass through the obstacles), steps that end with a link inside one or in link1, with a "
+                "joint more than 1 mrad past its range or 1 % past its velocity limit, with a torque clipped "
+                "(`qpjax.envs.common.VIOLATIONS`):",
                 "",
             ]
             lines += markdown_table(
@@ -321,6 +365,9 @@ def main(argv=None):
                     ("steps each", "steps", "d"),
                     ("steps in contact", "contact_steps", "d"),
                     ("episodes with contact", "episodes_with_contact", "d"),
+                    ("steps past a joint range", "range_steps", "d"),
+                    ("steps past a velocity limit", "velocity_steps", "d"),
+                    ("steps with a clipped torque", "saturation_steps", "d"),
                     ("QP solved", "qp_solved", ".4f"),
                 ],
             )
@@ -333,6 +380,7 @@ def main(argv=None):
             "rows": rows,
             "cost_per_solve": cost,
             "exploration": explore,
+            "reached_by_one": one_only,
         }
         if args.quick:
             print("\n".join(lines))
@@ -342,15 +390,17 @@ def main(argv=None):
 
     # reachable with clearance, known: the unconstrained controller ends on the target
     # at a pose at least d_min clear of every pair (what the constrained ones can reach)
-    clear = None
+    clear, per_target = None, {}
     for name in ["qpjax-free"] + [s for s in args.systems.split(",") if s != "qpjax-free"]:
         label, run = runs[name]
         q_end, qs, extra = run()
-        row, ends_clear = summarize(label, model, pairs, q_end, qs, targets, extra, clear)
+        row, ends_clear, per_target[name] = summarize(label, model, pairs, q_end, qs, targets, extra, clear)
         if name == "qpjax-free":
             clear = ends_clear
             row["reached_of_clear"] = int(np.sum(clear))
         rows.append(row)
+        if {"qpjax", "mink"} <= per_target.keys():
+            one_only[:] = reached_by_one(per_target, "qpjax", "mink", "qpjax-free")
         report()
     cost += cost_per_solve(args.batch)
     report()

@@ -108,4 +108,19 @@ def summarize(runs: list[dict]) -> dict:
             "steps_to_90_held_max": None if h_max is None else int(h_max),
             "not_held": sum(v is None for v in held_steps),
         }
+        if all("violations" in r for r in rs):
+            out[label]["violations"] = violation_totals([r["violations"] for r in rs])
+    return out
+
+
+def violation_totals(counts: list[dict]) -> dict:
+    """The training episodes' hard-limit violations summed over runs
+    (``ViolationCounter.summary`` records): ``episodes``, ``steps`` and per
+    violation ``{"steps", "episodes"}``."""
+    out = {"episodes": sum(c["episodes"] for c in counts), "steps": sum(c["steps"] for c in counts)}
+    for name in dict.fromkeys(k for c in counts for k in c if k not in ("episodes", "steps")):
+        out[name] = {
+            "steps": sum(c.get(name, {}).get("steps", 0) for c in counts),
+            "episodes": sum(c.get(name, {}).get("episodes", 0) for c in counts),
+        }
     return out

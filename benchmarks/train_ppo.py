@@ -51,15 +51,18 @@ VARIANTS = {
     # ... with the near-target reward bonus (ArmReach's precision_bonus)
     "arm3-raw-bonus": ("ArmReach", {"robot": "arm3", "precision_bonus": 1.0}),
     "arm3-twist-bonus": ("ArmReachTwist", {"robot": "arm3", "precision_bonus": 1.0}),
+    # the 3-joint arm among obstacles (arm3_scene): contacts counted; the layer adds collision avoidance
+    "scene-raw": ("ArmReach", {"robot": "arm3_scene"}),
+    "scene-twist": ("ArmReachTwist", {"robot": "arm3_scene"}),
     # reverse mode through the physics (no MJX constraint solver): for benchmarks.train_apg
     "arm3-twist-diff": ("ArmReachTwist", {"robot": "arm3", "differentiable": True}),
 }
 # episode lengths (s): long enough to reach the farthest target at the action layer's speed limits
 EPISODE_SECONDS = {
-    "tiny": {"arm": 0.2, "arm3": 0.2, "auv": 0.2},
-    "small": {"arm": 2.0, "arm3": 2.0, "auv": 5.0},
-    "small-sgd": {"arm": 2.0, "arm3": 2.0, "auv": 5.0},
-    "full": {"arm": 2.0, "arm3": 2.0, "auv": 5.0},
+    "tiny": {"arm": 0.2, "arm3": 0.2, "scene": 0.2, "auv": 0.2},
+    "small": {"arm": 2.0, "arm3": 2.0, "scene": 2.0, "auv": 5.0},
+    "small-sgd": {"arm": 2.0, "arm3": 2.0, "scene": 2.0, "auv": 5.0},
+    "full": {"arm": 2.0, "arm3": 2.0, "scene": 2.0, "auv": 5.0},
 }
 
 
@@ -82,6 +85,14 @@ def print_summary(runs: list[dict]) -> None:
             f"({s['not_reached']} of {len(s['seeds'])} seeds not reached), held from "
             f"{_count(s['steps_to_90_held_mean'])} ({s['not_held']} not held)"
         )
+        if "violations" in s:
+            v = s["violations"]
+            counts = ", ".join(
+                f"{k} {c['steps']:,} steps / {c['episodes']:,} episodes"
+                for k, c in v.items()
+                if k not in ("episodes", "steps")
+            )
+            print(f"{'':>16}  training violations over {v['episodes']:,} episodes: {counts}")
 
 
 def plot(runs: list[dict], path: Path, title: str) -> None:

@@ -12,8 +12,9 @@ form), the QP action layer, and their Gymnasium faces.
                                     controller (``action_layer.py``)
 ``GymEnv``, ``GymVectorEnv``, ``TaskSpaceAction``, ``TaskSpaceVectorAction``
                                     Gymnasium faces (``gym.py``)
-``training``, ``apg``, ``tuning``   PPO (brax), analytic policy gradient through
-                                    the layer, differentiable gain tuning
+``training``, ``apg``, ``shac``,    PPO (brax); analytic policy gradient and
+``tuning``                          short-horizon actor–critic through the layer;
+                                    differentiable gain tuning
 ==================================  ==========================================
 
 Importing this package registers the Gymnasium ids::

@@ -13,7 +13,10 @@ applied (arm: zero joint velocity with gravity compensation; AUV: zero thrust).
 * :class:`ArmTwistLayer` — action ``a ∈ [-1, 1]^(6+k)``: the tool site's twist
   ``[v; ω] = [0.5 m/s · a₀:₃; 1.5 rad/s · a₃:₆]`` (world frame; a position-reach
   env such as ``ArmReach("arm3")`` takes ``v`` only, ``a ∈ [-1, 1]^(3+k)``) at level 0, a
-  posture at level 1, hard joint position, velocity and torque limits (and
+  posture at level 1, hard joint position, velocity and torque limits (the
+  velocity limits at ``velocity_margin`` = 98 % of the model's: the QP plans the
+  next velocity from the step's start, and over the 5 physics substeps in which the
+  mass matrix and bias forces change the arm overshot it by up to 1.1 %) (and
   with an env's obstacles, :attr:`ArmReach.obstacle_pairs`, collision
   avoidance, margin 1 cm); the
   last ``k`` entries (optional) are log-weights of named tasks,
@@ -51,6 +54,8 @@ class ArmTwistLayer:
         log_weights: names of tasks whose weight the policy modulates
             (``"posture"``, ``"damping"``); each adds one action entry.
         iterations: interior-point iterations per level.
+        velocity_margin: the fraction of the model's joint velocity limits the
+            QP keeps to (module docstring).
     """
 
     def __init__(
@@ -60,7 +65,10 @@ class ArmTwistLayer:
         max_angular: float = 1.5,
         log_weights: tuple[str, ...] = (),
         iterations: int = 20,
+        velocity_margin: float = 0.98,
     ):
+        if not 0.0 < velocity_margin <= 1.0:
+            raise ConfigurationError(f"velocity_margin must be in (0, 1], got {velocity_margin}")
         ctrl = qpjax.KinematicTreeController(
             env.model,
             dt=env.control_dt,
@@ -88,6 +96,7 @@ class ArmTwistLayer:
         params = self.controller.init_params()
         params["twist"] = params["twist"]._replace(selection=np.array([1.0] * 3 + [float(env.orientation)] * 3))
         params["posture"] = params["posture"]._replace(target=np.asarray(env.model.key_qpos[0]))
+        params["velocity"] = params["velocity"]._replace(maximum=params["velocity"].maximum * velocity_margin)
         self.params = params
 
     @property

@@ -26,6 +26,8 @@ import numpy as np
 import optax
 
 from qpjax import envs
+from qpjax.envs.brax_training import ViolationCounter
+from qpjax.envs.common import VIOLATIONS
 
 
 def init_policy(key, sizes: tuple[int, ...], dtype=jnp.float32) -> list:
@@ -49,12 +51,10 @@ def policy(params: list, obs: jax.Array) -> jax.Array:
     return jnp.tanh(h @ W + b)
 
 
-def make_functions(env, horizon: int, num_envs: int, num_eval_envs: int):
-    """``(reset, loss_and_grad, evaluate)``, jitted: the batched reset, the window's
-    loss with its gradient and the carried states, and the deterministic
-    evaluation's success rate and mean position error."""
+def restarter(env, num_envs: int):
+    """``restart(state, key) -> state``: each of the ``num_envs`` envs whose episode
+    ended (or whose physics diverged) replaced by a fresh one."""
     episode_steps = env.task_env.episode_steps
-    step = jax.vmap(env.step)
     reset = jax.vmap(env.reset)
 
     def restart(state, key):
@@ -62,34 +62,79 @@ def make_functions(env, horizon: int, num_envs: int, num_eval_envs: int):
         over = (state.info["t"] >= episode_steps) | (state.done > 0)
         return jax.tree.map(lambda a, b: jnp.where(over.reshape(over.shape + (1,) * (a.ndim - 1)), a, b), fresh, state)
 
-    def window(params, state):
-        def body(s, _):
-            s = step(s, policy(params, s.obs))
-            return s, s.reward
+    return restart
 
-        state, rewards = jax.lax.scan(body, state, None, horizon)
-        return -jnp.mean(jnp.sum(rewards, axis=0)), state
 
-    @jax.jit
-    def loss_and_grad(params, state, key):
-        state = jax.lax.stop_gradient(restart(state, key))
-        (loss, state), grad = jax.value_and_grad(window, has_aux=True)(params, state)
-        finite = jnp.all(jnp.array([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grad)]))
-        grad = jax.tree.map(lambda g: jnp.where(finite, g, 0.0), grad)  # a non-finite window is skipped
-        return loss, grad, state
+def evaluator(env, num_eval_envs: int, act):
+    """``evaluate(params, key) -> (success rate, mean position error)``, jitted: the
+    policy ``act(params, obs) -> action`` on ``num_eval_envs`` fresh episodes, success
+    at the last step."""
+    reset, step = jax.vmap(env.reset), jax.vmap(env.step)
+    episode_steps = env.task_env.episode_steps
 
     @jax.jit
     def evaluate(params, key):
         s = reset(jax.random.split(key, num_eval_envs))
 
         def body(s, _):
-            s = step(s, policy(params, s.obs))
+            s = step(s, act(params, s.obs))
             return s, s.metrics["position_error"]
 
         s, errors = jax.lax.scan(body, s, None, episode_steps)
         return jnp.mean(s.metrics["success"]), jnp.mean(errors)
 
-    return jax.jit(lambda key: reset(jax.random.split(key, num_envs))), loss_and_grad, evaluate
+    return evaluate
+
+
+def progress_bar(total: int, desc: str, progress: bool):
+    """A tqdm bar over ``total`` env steps, or None without ``progress``."""
+    if not progress:
+        return None
+    from tqdm import tqdm  # the rl extra: only where a progress bar is asked for
+
+    return tqdm(total=total, desc=desc, unit="step")
+
+
+def warn_if_zero(trainer: str, env_name: str, grad_norm: float) -> None:
+    """Warn where the first window's policy gradient is exactly zero."""
+    if grad_norm == 0.0:
+        warnings.warn(
+            f"{trainer} on {env_name}: the first window's policy gradient is exactly zero (or was not finite and "
+            "skipped); reverse mode through MJX's constraint solver passes none (ArmReach: differentiable=True)",
+            stacklevel=3,
+        )
+
+
+def make_functions(env, horizon: int, num_envs: int, num_eval_envs: int):
+    """``(reset, loss_and_grad, evaluate)``, jitted: the batched reset, the window's
+    loss with its gradient, the carried states and the window's steps
+    (``{"ended": (H, N), name: (H, N)}``: an episode ended there, and the env's
+    hard-limit violations), and the deterministic evaluation's success rate and
+    mean position error."""
+    episode_steps = env.task_env.episode_steps
+    step = jax.vmap(env.step)
+    restart = restarter(env, num_envs)
+
+    def window(params, state):
+        def body(s, _):
+            s = step(s, policy(params, s.obs))
+            steps = {k: s.metrics[k] for k in VIOLATIONS if k in s.metrics}
+            steps["ended"] = (s.info["t"] >= episode_steps) | (s.done > 0)
+            return s, (s.reward, jax.lax.stop_gradient(steps))
+
+        state, (rewards, steps) = jax.lax.scan(body, state, None, horizon)
+        return -jnp.mean(jnp.sum(rewards, axis=0)), (state, steps)
+
+    @jax.jit
+    def loss_and_grad(params, state, key):
+        state = jax.lax.stop_gradient(restart(state, key))
+        (loss, (state, steps)), grad = jax.value_and_grad(window, has_aux=True)(params, state)
+        finite = jnp.all(jnp.array([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grad)]))
+        grad = jax.tree.map(lambda g: jnp.where(finite, g, 0.0), grad)  # a non-finite window is skipped
+        return loss, grad, state, steps
+
+    batch_reset = jax.jit(lambda key: jax.vmap(env.reset)(jax.random.split(key, num_envs)))
+    return batch_reset, loss_and_grad, evaluator(env, num_eval_envs, policy)
 
 
 def train(
@@ -121,7 +166,8 @@ def train(
         "success", "position_error"}`` (env steps, seconds since the start, eval
         success rate, mean position error per step); ``wall_s``, seconds from the
         start to the return (or to the evaluation, for ``on_eval``'s records);
-        ``finished`` (``False`` in ``on_eval``'s records). Nothing is read off the
+        ``finished`` (``False`` in ``on_eval``'s records); ``violations``, the
+        training episodes' hard-limit violations (as PPO's). Nothing is read off the
         curve here (``benchmarks.learning_curves.read_off``)."""
     env = envs.make_core(env_name, **(env_kwargs or {}))
     key = jax.random.PRNGKey(seed)
@@ -131,13 +177,10 @@ def train(
     opt_state = optimizer.init(params)
     reset, loss_and_grad, evaluate = make_functions(env, horizon, num_envs, num_eval_envs)
     state = reset(k_reset)
+    counter = ViolationCounter()
     eval_at = set(np.linspace(0, iterations, num_evals).round().astype(int).tolist())
     curve, t0 = [], time.perf_counter()
-    bar = None
-    if progress:
-        from tqdm import tqdm  # the rl extra: only where a progress bar is asked for
-
-        bar = tqdm(total=iterations * num_envs * horizon, desc=label or f"APG {env_name}", unit="step")
+    bar = progress_bar(iterations * num_envs * horizon, label or f"APG {env_name}", progress)
 
     def record(finished=True):
         return {
@@ -155,6 +198,7 @@ def train(
                 "max_grad_norm": max_grad_norm,
             },
             "curve": list(curve),
+            "violations": counter.summary(),
             "wall_s": time.perf_counter() - t0,
             "finished": finished,
         }
@@ -178,13 +222,11 @@ def train(
         if it == iterations:
             break
         key, k_step = jax.random.split(key)
-        loss, grad, state = loss_and_grad(params, state, k_step)
-        if it == 0 and float(optax.global_norm(grad)) == 0.0:
-            warnings.warn(
-                f"APG on {env_name}: the first window's policy gradient is exactly zero (or was not finite and "
-                "skipped); reverse mode through MJX's constraint solver passes none (ArmReach: differentiable=True)",
-                stacklevel=2,
-            )
+        loss, grad, state, steps = loss_and_grad(params, state, k_step)
+        steps = jax.device_get(steps)
+        counter.add_steps(steps.pop("ended"), steps)
+        if it == 0:
+            warn_if_zero("APG", env_name, float(optax.global_norm(grad)))
         updates, opt_state = optimizer.update(grad, opt_state, params)
         params = optax.apply_updates(params, updates)
         if bar is not None:

@@ -32,6 +32,10 @@ Pure JAX core in brax / MuJoCo Playground form: ``reset(rng) -> EnvState``,
 * **Success**: ``‖e_p‖ < 1 cm`` and (pose reach) ``‖e_r‖ < 0.1 rad``. ``metrics["success"]``
   is the success at the episode's last step (0 before it), so brax's episode sum
   of it is the success rate; ``metrics["success_now"]`` is the running one.
+* **Violations** (``qpjax.envs.common``): ``metrics["saturation"]`` (a torque
+  clipped), ``"range_violation"`` (a joint past its range), ``"velocity_violation"``
+  (past the model's ``velocity_limit``) and, among obstacles, ``"contact"``: 1.0 on a
+  step that broke the limit, for training to count.
 * **Done**: the episode ends after ``episode_seconds`` (truncation, counted in
   ``info["t"]``); it terminates early only if the physics state turns non-finite.
 """
@@ -45,7 +49,14 @@ from mujoco import mjx
 
 from qpjax import distance, kinematics, models, rotation
 from qpjax.constraints.collision import geom_pair_ids
-from qpjax.envs.common import TaskEnv, control_steps, finish_step
+from qpjax.envs.common import (
+    POSITION_TOLERANCE,
+    VELOCITY_TOLERANCE,
+    TaskEnv,
+    control_steps,
+    finish_step,
+    saturated,
+)
 from qpjax.envs.state import EnvState
 from qpjax.errors import ConfigurationError
 from qpjax.scenarios import ARM3_SCENE_PAIRS
@@ -104,7 +115,13 @@ class ArmReach(TaskEnv):
         self.q_low = jnp.asarray(self.model.jnt_range[:, 0])
         self.q_high = jnp.asarray(self.model.jnt_range[:, 1])
         self.torque_max = jnp.asarray(self.model.actuator_ctrlrange[:, 1])
+        self.torque_range = jnp.asarray(self.model.actuator_ctrlrange.T)
         self.action_scale = self.torque_max
+        self.limited = jnp.asarray(self.model.jnt_limited.astype(bool))
+        nid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_NUMERIC, "velocity_limit")
+        self.velocity_limit = (
+            None if nid < 0 else jnp.asarray(self.model.numeric(nid).data[: self.model.nv])
+        )  # every joint is a hinge: one value a joint
         self.obstacle_pairs = OBSTACLE_PAIRS.get(robot)
         self._least_distance = (
             None
@@ -141,7 +158,11 @@ class ArmReach(TaskEnv):
             "orientation_error": jnp.linalg.norm(e_r),
             "success": zero,
             "success_now": zero,
+            "saturation": zero,
+            "range_violation": zero,
         }
+        if self.velocity_limit is not None:
+            metrics["velocity_violation"] = zero
         if self._least_distance is not None:
             metrics["contact"] = zero
         return EnvState(data, obs, zero, zero, metrics, info)
@@ -158,10 +179,24 @@ class ArmReach(TaskEnv):
         if self.precision_bonus:
             reward = reward + self.precision_bonus * (1.0 - jnp.tanh(ep / PRECISION_SCALE))
         out = finish_step(state, data, info, obs, reward, ep, er, success, self.episode_steps)
-        if self._least_distance is None:
-            return out
-        contact = (self._least_distance(data.geom_xpos, data.geom_xmat) < 0).astype(ep.dtype)
-        return out.replace(metrics=dict(out.metrics, contact=contact))
+        return out.replace(metrics=dict(out.metrics, **self.violations(data, torque)))
+
+    def violations(self, data: mjx.Data, torque: jax.Array) -> dict:
+        """The step's hard-limit violations (``qpjax.envs.common``): ``saturation``,
+        ``range_violation``, ``velocity_violation`` (with a velocity limit) and
+        ``contact`` (among obstacles), each 1.0 or 0.0."""
+        q, dtype = data.qpos, torque.dtype
+        beyond = (q < self.q_low - POSITION_TOLERANCE) | (q > self.q_high + POSITION_TOLERANCE)
+        out = {
+            "saturation": saturated(torque, *self.torque_range.astype(dtype)),
+            "range_violation": jnp.any(beyond & self.limited).astype(dtype),
+        }
+        if self.velocity_limit is not None:
+            fast = jnp.abs(data.qvel) > self.velocity_limit * (1.0 + VELOCITY_TOLERANCE)
+            out["velocity_violation"] = jnp.any(fast).astype(dtype)
+        if self._least_distance is not None:
+            out["contact"] = (self._least_distance(data.geom_xpos, data.geom_xmat) < 0).astype(dtype)
+        return out
 
     def errors(self, data: mjx.Data, info: dict):
         """``(e_p, e_r)``: position error ``p* − p`` and orientation error ``log(R* Rᵀ)``

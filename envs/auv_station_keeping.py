@@ -15,6 +15,9 @@ Pure JAX core in brax / MuJoCo Playground form, like :mod:`qpjax.envs.arm_reach`
   fraction (1). The current is
   not observed: the policy must infer it from the motion.
 * **Reward** per step: ``−‖e_p‖ − 0.5 ‖e_r‖ − 0.05 ‖ν‖ − 0.001 ‖a‖² + 1[success]``.
+* **Violations** (``qpjax.envs.common``): ``metrics["saturation"]`` is 1.0 on a
+  step whose thrust was clipped to a thruster's range (−40 N to 50 N: a raw
+  action below −0.8 is).
 * **Success**: ``‖e_p‖ < 0.1 m`` and ``‖e_r‖ < 0.1 rad``; ``metrics["success"]`` is
   the success at the last step (as in ArmReach), ``metrics["success_now"]`` the running one.
 """
@@ -28,7 +31,7 @@ import numpy as np
 from mujoco import mjx
 
 from qpjax import kinematics, models, rotation
-from qpjax.envs.common import TaskEnv, control_steps, finish_step
+from qpjax.envs.common import TaskEnv, control_steps, finish_step, saturated
 from qpjax.envs.state import EnvState
 
 SUCCESS_POSITION = 0.1  # m
@@ -97,6 +100,7 @@ class AUVStationKeeping(TaskEnv):
             "orientation_error": jnp.linalg.norm(e_r),
             "success": zero,
             "success_now": zero,
+            "saturation": zero,
         }
         return EnvState(data, obs, zero, zero, metrics, info)
 
@@ -112,7 +116,10 @@ class AUVStationKeeping(TaskEnv):
         reward = (
             -ep - 0.5 * er - 0.05 * jnp.linalg.norm(data.qvel) - 1e-3 * jnp.sum((thrust / THRUST_SCALE) ** 2) + success
         )
-        return finish_step(state, data, info, obs, reward, ep, er, success, self.episode_steps)
+        out = finish_step(state, data, info, obs, reward, ep, er, success, self.episode_steps)
+        # the hard-limit violation a vehicle has (qpjax.envs.common): a thrust beyond its range
+        low, high = (jnp.asarray(r, thrust.dtype) for r in self.model.actuator_ctrlrange.T)
+        return out.replace(metrics=dict(out.metrics, saturation=saturated(thrust, low, high)))
 
     def pose(self, data: mjx.Data):
         return data.xpos[self.body], data.xmat[self.body].reshape(3, 3)

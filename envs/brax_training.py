@@ -10,6 +10,12 @@ where some episode ended), and keeps brax's episode bookkeeping
 (``steps``, ``truncation``, ``episode_done``, ``episode_metrics``). Vmap and
 episode wrappers are brax's.
 
+With a :class:`ViolationCounter`, :class:`AutoReset` also adds up, per env, the
+steps of the episode on which each hard limit was violated (the env's
+:data:`~qpjax.envs.common.VIOLATIONS` metrics) and hands the finished
+episodes' counts to the counter on the host as they end (one callback per
+episode end, inside the jitted training step).
+
 jax ≥ 0.11 removed ``jax.device_put_replicated``, which brax 0.14.2's PPO calls
 (seen on the GPU machine's jax 0.11.2). :func:`ensure_brax_compat` puts back the
 drop-in replacement from jax's pmap migration guide (a stacked copy per device,
@@ -29,9 +35,60 @@ import jax.numpy as jnp
 import numpy as np
 from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 
+from qpjax.envs.common import VIOLATIONS
 from qpjax.errors import ConfigurationError
 
 BRAX_KEYS = ("steps", "truncation", "episode_done", "episode_metrics")
+COUNTS = "violation_steps"  # info key of the running episode's violation counts
+
+
+class ViolationCounter:
+    """Host-side totals of finished training episodes' hard-limit violations.
+
+    :meth:`summary` after training: ``{"episodes": E, "steps": S, name:
+    {"steps": s, "episodes": e}, …}``, per violation metric the env reports: the
+    env steps on which it was violated and the episodes with at least one such
+    step, over the ``E`` finished episodes of ``S`` env steps."""
+
+    def __init__(self):
+        self.episodes, self.steps = 0, 0
+        self.counts: dict[str, dict[str, int]] = {}
+
+    def add(self, done, lengths, counts) -> None:
+        """Add the episodes that ended (``done (…, B)`` bool), their ``lengths`` and
+        violation ``counts`` (``{name: (…, B)}``, steps per episode)."""
+        done = np.asarray(done, bool)
+        self.episodes += int(done.sum())
+        self.steps += int(np.asarray(lengths)[done].sum())
+        for name, c in counts.items():
+            c = np.asarray(c)[done]
+            total = self.counts.setdefault(name, {"steps": 0, "episodes": 0})
+            total["steps"] += int(c.sum())
+            total["episodes"] += int((c > 0).sum())
+
+    def add_steps(self, ended, metrics) -> None:
+        """Add a window of steps of ``B`` envs: ``ended (T, B)`` bool, an episode ended
+        at that step (the next step starts a new one), ``metrics {name: (T, B)}`` the
+        steps' violation metrics; an episode running at the window's end goes on in
+        the next window's call."""
+        ended = np.asarray(ended, bool)
+        running = getattr(self, "_running", None)
+        if running is None or running[0].shape != ended.shape[1:]:
+            running = (np.zeros(ended.shape[1:], int), {k: np.zeros(ended.shape[1:], int) for k in metrics})
+        length, counts = running
+        for t in range(ended.shape[0]):
+            length += 1
+            for k, m in metrics.items():
+                counts[k] += np.asarray(m[t]) > 0
+            self.add(ended[t], length, counts)
+            length[ended[t]] = 0
+            for c in counts.values():
+                c[ended[t]] = 0
+        self._running = (length, counts)
+
+    def summary(self) -> dict:
+        jax.effects_barrier()  # the callbacks of steps already dispatched
+        return {"episodes": self.episodes, "steps": self.steps, **{k: dict(v) for k, v in self.counts.items()}}
 
 
 def _device_put_replicated(x, devices):
@@ -55,10 +112,12 @@ def ensure_brax_compat() -> None:
 
 
 class AutoReset:
-    """Reset each env whose episode ended, with a fresh key (batched state)."""
+    """Reset each env whose episode ended, with a fresh key (batched state); with a
+    ``counter``, count the episodes' hard-limit violations (module docstring)."""
 
-    def __init__(self, env):
+    def __init__(self, env, counter: ViolationCounter | None = None):
         self.env = env
+        self.counter = counter
 
     def __getattr__(self, name):
         if name == "__setstate__":
@@ -69,6 +128,9 @@ class AutoReset:
         keys = jax.vmap(jax.random.split)(rng)
         state = self.env.reset(keys[:, 0])
         state.info["reset_key"] = keys[:, 1]
+        if self.counter is not None:
+            state.info[COUNTS] = {k: jnp.zeros(keys.shape[:1], jnp.int32) for k in VIOLATIONS if k in state.metrics}
+            state.info[COUNTS + "_length"] = jnp.zeros(keys.shape[:1], jnp.int32)
         return state
 
     def step(self, state, action):
@@ -78,16 +140,23 @@ class AutoReset:
         state = self.env.step(state, action)
         keys = jax.vmap(jax.random.split)(state.info["reset_key"])
         done = state.done > 0
+        kept = BRAX_KEYS + ("reset_key",)
+        if self.counter is not None:
+            kept += (COUNTS, COUNTS + "_length")
+            counts = {k: c + (state.metrics[k] > 0) for k, c in state.info[COUNTS].items()}
+            length = state.info[COUNTS + "_length"] + 1
+            state = state.replace(info=dict(state.info, **{COUNTS: counts, COUNTS + "_length": length}))
 
         def pick(new, old):
             return jnp.where(done.reshape(done.shape + (1,) * (old.ndim - done.ndim)), new, old)
 
         def with_resets(state):
             fresh = self.env.reset(keys[:, 0])
-            info = {
-                k: (v if k in BRAX_KEYS + ("reset_key",) else jax.tree.map(pick, fresh.info[k], v))
-                for k, v in state.info.items()
-            }
+            info = {k: (v if k in kept else jax.tree.map(pick, fresh.info[k], v)) for k, v in state.info.items()}
+            if self.counter is not None:  # hand the finished episodes' counts over, start new ones
+                jax.debug.callback(self.counter.add, done, info[COUNTS + "_length"], info[COUNTS])
+                info[COUNTS] = {k: jnp.where(done, 0, c) for k, c in info[COUNTS].items()}
+                info[COUNTS + "_length"] = jnp.where(done, 0, info[COUNTS + "_length"])
             return state.replace(
                 pipeline_state=jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state),
                 obs=pick(fresh.obs, state.obs),
@@ -100,11 +169,14 @@ class AutoReset:
         return state.replace(info=dict(state.info, reset_key=keys[:, 1]))
 
 
-def wrap_for_brax_training(env, episode_length: int = 1000, action_repeat: int = 1, randomization_fn=None):
-    """Vmap, episode and fresh-key autoreset wrappers (brax's ``wrap_env_fn`` signature)."""
+def wrap_for_brax_training(
+    env, episode_length: int = 1000, action_repeat: int = 1, randomization_fn=None, counter=None
+):
+    """Vmap, episode and fresh-key autoreset wrappers (brax's ``wrap_env_fn`` signature);
+    ``counter``: a :class:`ViolationCounter` that counts the episodes' violations."""
     if randomization_fn is not None:
         raise ConfigurationError(
             "domain randomization by brax's randomization_fn is not supported by qpjax envs; "
             "their reset randomizes targets and currents"
         )
-    return AutoReset(EpisodeWrapper(VmapWrapper(env), episode_length, action_repeat))
+    return AutoReset(EpisodeWrapper(VmapWrapper(env), episode_length, action_repeat), counter)

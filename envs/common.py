@@ -1,13 +1,32 @@
 """What both env cores share: the :class:`TaskEnv` base (raw actions as scaled
 commands, the hook the QP action layer steps through), the control period in
-physics steps, and the end of a step (safe terminal on non-finite physics,
-success metrics, the new state)."""
+physics steps, the end of a step (safe terminal on non-finite physics,
+success metrics, the new state) and the hard-limit violations a step reports.
+
+**Violations** (:data:`VIOLATIONS`): per step, a metric that is 1 when the step
+broke a hard limit and 0 otherwise, for training to count
+(``qpjax.envs.brax_training``):
+
+* ``"saturation"``: the command was clipped: a raw action outside ``[−1, 1]``
+  (or non-finite), or a command beyond the actuators' ``ctrlrange``, which
+  MuJoCo clamps (by more than 1e-6 of the range).
+* ``"range_violation"`` (arms): a limited joint beyond its range by more than
+  :data:`POSITION_TOLERANCE` at the step's end.
+* ``"velocity_violation"`` (arms with a ``velocity_limit``): a joint faster
+  than its limit by more than :data:`VELOCITY_TOLERANCE` of it at the step's end.
+* ``"contact"`` (arms among obstacles): a link inside an obstacle.
+"""
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 
 from qpjax.errors import ConfigurationError
+
+# the per-step hard-limit violations an env may report (module docstring)
+VIOLATIONS = ("saturation", "range_violation", "velocity_violation", "contact")
+POSITION_TOLERANCE = 1e-3  # rad (m), past a joint's range
+VELOCITY_TOLERANCE = 1e-2  # of the joint's velocity limit
 
 
 class TaskEnv:
@@ -37,7 +56,9 @@ class TaskEnv:
         return self
 
     def step(self, state, action):
-        return self.step_command(state, clip_action(action) * self.action_scale)
+        s = self.step_command(state, clip_action(action) * self.action_scale)
+        clipped = jnp.any(~(jnp.abs(action) <= 1.0)).astype(s.reward.dtype)  # outside [-1, 1], or NaN
+        return s.replace(metrics=dict(s.metrics, saturation=jnp.maximum(s.metrics["saturation"], clipped)))
 
     def step_command(self, state, command):
         """Step with ``command`` in physical units (N·m or N, clamped by MuJoCo)."""
@@ -57,6 +78,13 @@ def control_steps(model, control_dt: float, episode_seconds: float) -> tuple[int
             f"control_dt={control_dt} is not a multiple of the model's timestep {model.opt.timestep}"
         )
     return n_substeps, int(round(episode_seconds / control_dt))
+
+
+def saturated(command, low, high):
+    """1.0 where some entry of ``command`` lies beyond ``[low, high]`` by more than
+    1e-6 of the range (MuJoCo clamps it), else 0.0."""
+    slack = 1e-6 * (high - low)
+    return jnp.any((command < low - slack) | (command > high + slack)).astype(command.dtype)
 
 
 def clip_action(action):

@@ -8,7 +8,9 @@ steps and wall time to 90 % success, …) is ``benchmarks.learning_curves``'s.
 Success is measured by brax's evaluator with the policy's mean action
 (``deterministic_eval``): ``eval/episode_success`` is the fraction of eval
 episodes that end within tolerance (an env's ``metrics["success"]`` is 1 only at
-a successful last step).
+a successful last step). Hard-limit violations (:data:`qpjax.envs.common.VIOLATIONS`)
+are counted over the training episodes, not the evaluation's: the record's
+``violations``.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import jax
 from jax.experimental import multihost_utils
 
 from qpjax import envs
-from qpjax.envs.brax_training import ensure_brax_compat, wrap_for_brax_training
+from qpjax.envs.brax_training import ViolationCounter, ensure_brax_compat, wrap_for_brax_training
 
 # PPO budgets: "tiny" for the test, "small" for a CPU (minutes), "full" for one GPU
 CONFIGS = {
@@ -147,6 +149,11 @@ def train(
     hyper = dict(HYPERPARAMETERS, **(ppo_kwargs or {}))
     env = envs.make_core(env_name, **(env_kwargs or {}))
     base = env.task_env
+    counter = ViolationCounter()
+
+    def wrap(e, **kwargs):  # brax wraps the training env and the eval env: count the training episodes
+        return wrap_for_brax_training(e, counter=counter if e is env else None, **kwargs)
+
     curve = []
     t0 = time.perf_counter()
     bar = None
@@ -166,6 +173,7 @@ def train(
             "episode_steps": base.episode_steps,
             "control_dt": base.control_dt,
             "curve": list(curve),
+            "violations": counter.summary(),
             "wall_s": time.perf_counter() - t0,
             "finished": finished,
         }
@@ -189,8 +197,9 @@ def train(
     ensure_brax_compat()  # brax 0.14.2's PPO calls jax.device_put_replicated (gone in jax >= 0.11)
     _, params, _ = ppo_train(
         environment=env,
+        eval_env=_Alias(env),
         episode_length=base.episode_steps,
-        wrap_env_fn=wrap_for_brax_training,
+        wrap_env_fn=wrap,
         seed=seed,
         progress_fn=progress_fn,
         **hyper,
@@ -199,6 +208,18 @@ def train(
     if bar is not None:
         bar.close()
     return (record(), params) if with_params else record()
+
+
+class _Alias:
+    """The same env under another identity (brax's eval env, not counted)."""
+
+    def __init__(self, env):
+        self._env = env
+
+    def __getattr__(self, name):
+        if name == "__setstate__":
+            raise AttributeError(name)
+        return getattr(self._env, name)
 
 
 def device_kind() -> str:

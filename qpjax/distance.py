@@ -323,12 +323,35 @@ def signed_distance(
     return Distance(d, pa + a.radius * n, pb - b.radius * n, n)
 
 
+def geom_name(model: mujoco.MjModel, g: int) -> str:
+    """The geom's name, or ``"<body> geom <k>"`` for the k-th geom of its body."""
+    name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+    if name:
+        return name
+    b = int(model.geom_bodyid[g])
+    body = "world" if b == 0 else (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body {b}")
+    return f"{body} geom {g - int(model.body_geomadr[b])}"
+
+
+def plane_first(model: mujoco.MjModel, pairs, shapes: dict | None = None) -> list[tuple[int, int]]:
+    """The geom id ``pairs`` with a plane, where there is one, as geom a (what
+    :func:`signed_distance` takes); ``shapes``: their :class:`Shape` by geom id,
+    if already made. Raises ``ModelError`` for a pair of two planes."""
+    shapes = shapes or {g: geom_shape(model, g) for pair in pairs for g in pair}
+    ordered = []
+    for a, b in pairs:
+        if shapes[a].kind == PLANE and shapes[b].kind == PLANE:
+            raise ModelError(f"geoms {geom_name(model, a)!r} and {geom_name(model, b)!r} are both planes")
+        ordered.append((b, a) if shapes[b].kind == PLANE else (a, b))
+    return ordered
+
+
 def least_distance(model: mujoco.MjModel, pairs) -> "callable":
     """``f(geom_xpos (ngeom, 3), geom_xmat (ngeom, 9)) -> ()``: the least signed
     distance over the geom id ``pairs`` (static) at the geoms' world poses, as
     an ``mjx.Data`` carries them after its kinematics."""
     shapes = {g: geom_shape(model, g) for pair in pairs for g in pair}
-    ordered = [(b, a) if shapes[b].kind == PLANE else (a, b) for a, b in pairs]
+    ordered = plane_first(model, pairs, shapes)
 
     def f(geom_xpos: jax.Array, geom_xmat: jax.Array) -> jax.Array:
         core = lambda g: Core(

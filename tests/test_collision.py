@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import qpjax
-from qpjax import models
+from qpjax import distance, models
 from qpjax.constraints import CollisionAvoidanceConstraint
 from qpjax.context import State
 from qpjax.errors import ConfigurationError, ModelError
@@ -328,6 +328,13 @@ def test_bad_pairs_are_refused_early():
     ctrl.add_task("posture", qpjax.tasks.JointPositionTask())
     with pytest.raises(ModelError, match="'ground' is a hfield"):
         ctrl.add_constraint("collision", CollisionAvoidanceConstraint([("s", "ground")]))
+    # planes are static in MuJoCo (its body filter drops a pair of them); given by id, refused
+    planes = mujoco.MjModel.from_xml_string(
+        """<mujoco><worldbody><geom name="floor" type="plane" size="1 1 0.1"/>
+        <geom name="tray" type="plane" size="1 1 0.1" pos="0 0 1"/></worldbody></mujoco>"""
+    )
+    with pytest.raises(ModelError, match="'floor' and 'tray' are both planes"):
+        distance.least_distance(planes, [(0, 1)])
 
 
 def test_bad_numbers_give_a_status_and_a_safe_command():
@@ -387,14 +394,15 @@ def test_torque_controller_keeps_the_rows_on_the_next_velocity():
     index = list(c.spec.constraints).index("collision")
     q = np.array([0.9, -0.3, 0.2])  # the arm 4.4 cm from the ball
     params = c.init_params(jnp.float64)
-    rows = jax.jit(c.hierarchy)(params, c.make_data(jnp.asarray(q)))
-    G, h = np.asarray(rows.inequalities[index].G)[:, : model.nv], np.asarray(rows.inequalities[index].h)
+    hierarchy = jax.jit(c.hierarchy)
+    rows = hierarchy(params, c.make_data(jnp.asarray(q))).inequalities[index]
+    G, h = np.asarray(rows.G)[:, : model.nv], np.asarray(rows.h)
     i = int(np.argmin(np.where(np.isfinite(h), h, np.inf)))
     fast = c.make_data(jnp.asarray(q), jnp.asarray(1.5 * h[i] * G[i] / (G[i] @ G[i])))
     qvel = 1.2 * h[i] * G[i] / (G[i] @ G[i])  # G_i q̇ = 1.2 h_i
     data = c.make_data(jnp.asarray(q), jnp.asarray(qvel))
-    G = np.asarray(jax.jit(c.hierarchy)(params, data).inequalities[index].G)[:, : model.nv]
-    h = np.asarray(jax.jit(c.hierarchy)(params, data).inequalities[index].h)
+    rows = hierarchy(params, data).inequalities[index]
+    G, h = np.asarray(rows.G)[:, : model.nv], np.asarray(rows.h)
     d = mujoco.MjData(model)
     d.qpos[:], d.qvel[:] = q, qvel
     mujoco.mj_forward(model, d)
@@ -420,9 +428,11 @@ def test_torque_controller_keeps_the_rows_on_the_next_velocity():
 @pytest.mark.slow
 def test_arm_reach_scene_counts_contacts_and_the_layer_keeps_clear():
     """``ArmReach("arm3_scene")``: ``metrics["contact"]`` is C MuJoCo's least
-    ``mj_geomDistance`` over the scene's pairs below 0; with random actions,
-    raw torques drive links into the obstacles and the action layer (its
-    collision avoidance) never does."""
+    ``mj_geomDistance`` over the scene's pairs below 0, ``range_violation`` and
+    ``velocity_violation`` the model's joint ranges and ``velocity_limit`` broken
+    at the step's end; with random actions, raw torques drive links into the
+    obstacles and joints past their velocity limits, and the action layer (its
+    collision avoidance and joint limits) never does."""
     from qpjax.envs import make_core
 
     model = models.load("arm3_scene")
@@ -442,17 +452,23 @@ def test_arm_reach_scene_counts_contacts_and_the_layer_keeps_clear():
             def tick(state, k):
                 a = jax.random.uniform(k, (envs, env.action_size), minval=-1.0, maxval=1.0)
                 state = jax.vmap(env.step)(state, a)
-                return state, (state.metrics["contact"], state.pipeline_state.qpos)
+                m, data = state.metrics, state.pipeline_state
+                return state, (m["contact"], m["range_violation"], m["velocity_violation"], data.qpos, data.qvel)
 
             return jax.lax.scan(tick, state, jax.random.split(key, steps))[1]
 
-        contact, qs = (np.asarray(a) for a in run(jax.random.PRNGKey(0)))
+        contact, beyond, fast, qs, qds = (np.asarray(a) for a in run(jax.random.PRNGKey(0)))
+        vmax = model.numeric("velocity_limit").data
+        low, high = model.jnt_range.T
+        np.testing.assert_array_equal(fast > 0, np.any(np.abs(qds) > 1.01 * vmax, axis=-1))
+        np.testing.assert_array_equal(beyond > 0, np.any((qs < low - 1e-3) | (qs > high + 1e-3), axis=-1))
         least = _min_distances(model, qs.astype(np.float64), ids)
         # the env's geom poses are those its last 2 ms physics substep started from (as
         # its observation's): no verdict within the 3 mm a link moves in one substep
         sure = np.abs(least) > 3e-3
         np.testing.assert_array_equal((contact > 0)[sure], (least < 0)[sure])
         if name == "ArmReach":
-            assert contact.sum() > 0
+            assert contact.sum() > 0 and fast.sum() > 0
         else:
             assert contact.sum() == 0 and least.min() >= 0.01 - 1e-3, least.min()
+            assert fast.sum() == 0 and beyond.sum() == 0 and np.all(np.abs(qds) <= 1.01 * vmax)

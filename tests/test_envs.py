@@ -252,6 +252,44 @@ def test_layer_arguments_are_checked_early():
         envs.ArmReach(robot="ur5")
 
 
+def test_violation_counter_counts_clipped_thrust_over_training_episodes():
+    """``AutoReset`` with a counter: per finished episode, the steps whose command
+    was clipped (``saturation``): a thrust of −50 N below the ROV's −40 N range
+    on every step of env 0, one raw action of 2.0 (outside [−1, 1]) in env 1."""
+    from qpjax.envs.brax_training import ViolationCounter, wrap_for_brax_training
+
+    core = envs.make_core("AUVStationKeeping", episode_seconds=0.06)  # 3 control steps
+    assert core.model.actuator_ctrlrange[0].tolist() == [-40.0, 50.0]
+    counter = ViolationCounter()
+    wrapped = wrap_for_brax_training(core, episode_length=3, counter=counter)
+    state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
+    step = jax.jit(wrapped.step)
+    n = core.action_size
+    for t in range(7):  # two episodes each, and one step of a third
+        a = jnp.stack([-jnp.ones(n), jnp.zeros(n).at[2].set(2.0 if t == 4 else 0.0)])
+        state = step(state, a)
+    assert counter.summary() == {"episodes": 4, "steps": 12, "saturation": {"steps": 7, "episodes": 3}}
+    # the third episode's first step is counted in the state, not yet in the summary
+    np.testing.assert_array_equal(np.asarray(state.info["violation_steps"]["saturation"]), [1, 0])
+
+
+def test_violation_counter_follows_episodes_across_windows():
+    """``ViolationCounter.add_steps`` (APG's windows of 2 steps, episodes of 3):
+    an episode's steps are counted once it ends, whichever window they were in."""
+    from qpjax.envs.brax_training import ViolationCounter
+
+    counter = ViolationCounter()
+    # env 0 violates on steps 1 and 4 (two episodes, one each), env 1 on steps 2, 3, 4 (the first
+    # episode's last step, the second's first two)
+    hits = np.array([[0, 0], [1, 0], [0, 1], [0, 1], [1, 1], [0, 0]])
+    ended = np.array([[t % 3 == 2] * 2 for t in range(6)])
+    for w in range(3):
+        counter.add_steps(ended[2 * w : 2 * w + 2], {"contact": hits[2 * w : 2 * w + 2]})
+    assert counter.summary() == {"episodes": 4, "steps": 12, "contact": {"steps": 5, "episodes": 4}}
+    counter.add_steps(np.zeros((1, 2), bool), {"contact": np.ones((1, 2))})  # a running episode: not yet
+    assert counter.summary()["contact"] == {"steps": 5, "episodes": 4}
+
+
 def test_brax_autoreset_draws_fresh_states_only_where_episodes_end():
     from qpjax.envs.brax_training import wrap_for_brax_training
 

@@ -89,7 +89,7 @@ def test_apg_window_gradient_matches_finite_differences():
     params[-1] = (params[-1][0] * 100.0, params[-1][1])  # actions of order 0.1–1, away from 0
     state = reset(jax.random.PRNGKey(1))
     key = jax.random.PRNGKey(2)
-    loss, grad, _ = loss_and_grad(params, state, key)
+    loss, grad, *_ = loss_and_grad(params, state, key)
     rng = np.random.default_rng(0)
     direction = jax.tree.map(lambda a: jnp.asarray(rng.normal(size=a.shape)), params)
     h = 1e-5
@@ -98,3 +98,34 @@ def test_apg_window_gradient_matches_finite_differences():
     analytic = sum(float(jnp.sum(g * d)) for g, d in zip(jax.tree.leaves(grad), jax.tree.leaves(direction)))
     assert np.isfinite(float(loss)) and abs(fd) > 1e-3
     np.testing.assert_allclose(analytic, fd, rtol=1e-3)
+
+
+def test_apg_arm_rollout_gradient_matches_finite_differences():
+    """The analytic policy gradient of a 4-step window of the 3-joint arm through
+    MJX's dynamics (no constraint solver: ``differentiable=True``), the twist
+    layer's two-level hierarchy with its joint and torque limits, and the
+    policy (float64), against a central difference along a random direction,
+    at two policies: one whose twists the limits leave alone and one whose
+    twists drive both arms' joints to the velocity limit on two of the four
+    steps (active rows; the actions 0.1–0.4, tanh far from saturation)."""
+    from qpjax.envs import apg
+
+    env = envs.make_core(
+        "ArmReachTwist", robot="arm3", differentiable=True, episode_seconds=0.04, layer_kwargs={"max_linear": 5.0}
+    )  # 5 m/s at a full action asks more than the 2 rad/s joints give
+    reset, loss_and_grad, _ = apg.make_functions(env, horizon=4, num_envs=2, num_eval_envs=2)
+    params = apg.init_policy(jax.random.PRNGKey(0), (env.observation_size, 16, env.action_size), jnp.float64)
+    state = reset(jax.random.PRNGKey(1))
+    key = jax.random.PRNGKey(2)
+    rng = np.random.default_rng(0)
+    direction = jax.tree.map(lambda a: jnp.asarray(rng.normal(size=a.shape)), params)
+    for scale in (3.0, 60.0):
+        p = list(params)
+        p[-1] = (params[-1][0] * scale, params[-1][1])  # actions of order 0.01 (at 60: 0.1–0.4)
+        loss, grad, *_ = loss_and_grad(p, state, key)
+        h = 1e-6
+        at = lambda t, p=p: float(loss_and_grad(jax.tree.map(lambda a, d: a + t * d, p, direction), state, key)[0])
+        fd = (at(h) - at(-h)) / (2 * h)
+        analytic = sum(float(jnp.sum(g * d)) for g, d in zip(jax.tree.leaves(grad), jax.tree.leaves(direction)))
+        assert np.isfinite(float(loss)) and abs(fd) > 1e-3, (scale, fd)
+        np.testing.assert_allclose(analytic, fd, rtol=1e-4, err_msg=f"policy scale {scale}")

@@ -68,16 +68,6 @@ class _Group(NamedTuple):
     radius_b: np.ndarray
 
 
-def _geom_name(m: mujoco.MjModel, g: int) -> str:
-    """The geom's name, or ``"<body> geom <k>"`` for the k-th geom of its body."""
-    name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)
-    if name:
-        return name
-    b = int(m.geom_bodyid[g])
-    body = "world" if b == 0 else (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body {b}")
-    return f"{body} geom {g - int(m.body_geomadr[b])}"
-
-
 def _geoms(m: mujoco.MjModel, names: GeomSet, groups) -> list[int]:
     """Geom ids of a geom name, a body name (its geoms, in ``groups`` if given) or a list of those."""
     out = []
@@ -204,13 +194,7 @@ class CollisionAvoidanceConstraint(Constraint):
                 "drops every pair (one rigid body, parent and child, <exclude>)"
             )
         shapes = {g: distance.geom_shape(m, g) for pair in chosen for g in pair}
-        ordered = []
-        for g1, g2 in chosen:
-            if shapes[g2].kind == distance.PLANE:
-                g1, g2 = g2, g1
-            if shapes[g2].kind == distance.PLANE:
-                raise ModelError(f"geoms {_geom_name(m, g1)!r} and {_geom_name(m, g2)!r} are both planes")
-            ordered.append((g1, g2))
+        ordered = distance.plane_first(m, chosen, shapes)
         # rows: each pair's closest points, and spheres along a capsule against the other
         # geom (where the capsule turns parallel to the other surface, its closest point
         # jumps along it; the spheres' closest points move continuously)
@@ -260,7 +244,8 @@ class CollisionAvoidanceConstraint(Constraint):
             )
             self.geom_ids += [(int(g1), int(g2)) for g1, g2, _, _ in members]
             self.row_parts += [(e1, e2) for _, _, e1, e2 in members]
-            self.geom_pairs += [(_geom_name(m, int(g1)), _geom_name(m, int(g2))) for g1, g2, _, _ in members]
+            name = lambda g: distance.geom_name(m, int(g))
+            self.geom_pairs += [(name(g1), name(g2)) for g1, g2, _, _ in members]
 
     def default_params(self, ctx: BuildContext) -> CollisionAvoidanceParams:
         return CollisionAvoidanceParams(

@@ -1,0 +1,313 @@
+"""Short-horizon actor–critic (SHAC) through the physics and the QP action layer.
+
+The actor is :mod:`qpjax.envs.apg`'s policy ``π_θ(o) = tanh(MLP_θ(o))``, the
+critic an MLP ``V_φ(o)``; both see observations normalized by running
+statistics. One iteration rolls ``num_envs`` envs ``horizon`` control steps
+from where the last left them (an env whose episode ended starts a new one)
+and takes one actor step on the gradient of the window's return closed by the
+target critic::
+
+    L(θ) = −(1 / (N H)) Σ_envs [ Σ_{t < H} γᵗ m_t r_t + γᴴ m_H V_φ̄(o_H) ],
+
+``m_t`` = 1 until the env's episode ends (an episode's end is terminal: its
+observation carries the time left, and after it nothing is earned).
+``∇_θ L`` is exact reverse mode through every MJX step and every QP of the
+hierarchy; the window's start state is a constant. The critic then regresses,
+for ``critic_iterations`` Adam steps on minibatches of the window, onto the
+TD(λ) returns of the window under the target critic ``φ̄``::
+
+    G_t = r_t + γ [(1 − λ) V_φ̄(o_{t+1}) + λ G_{t+1}],   G_H = V_φ̄(o_H),
+
+(``G_t = r_t`` where the episode ended at ``t``), and ``φ̄ ← α φ̄ + (1 − α) φ``.
+This is SHAC (Xu et al., "Accelerated policy learning with parallel
+differentiable simulation", ICLR 2022) on qpjax envs: the learned value lets a
+short window see past its end, which plain APG (:mod:`qpjax.envs.apg`) cannot.
+
+Evaluation (the policy's action, ``num_eval_envs`` fresh episodes) and the
+record are :mod:`qpjax.envs.apg`'s, so the two trainers and PPO are compared
+on one scale; the training episodes' hard-limit violations are counted as
+PPO's are.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from qpjax import envs
+from qpjax.envs.apg import evaluator, init_policy, policy, progress_bar, restarter, warn_if_zero
+from qpjax.envs.brax_training import ViolationCounter
+from qpjax.envs.common import VIOLATIONS
+
+
+def init_normalizer(size: int, dtype=jnp.float32) -> dict:
+    """Running observation statistics: count, mean and sum of squared deviations."""
+    return {"count": jnp.zeros((), dtype), "mean": jnp.zeros(size, dtype), "m2": jnp.zeros(size, dtype)}
+
+
+def update_normalizer(stats: dict, obs: jax.Array) -> dict:
+    """The statistics with the batch ``obs (…, size)`` added (Chan's parallel update)."""
+    x = obs.reshape(-1, obs.shape[-1])
+    n = jnp.asarray(x.shape[0], stats["count"].dtype)
+    mean_b = jnp.mean(x, axis=0)
+    m2_b = jnp.sum((x - mean_b) ** 2, axis=0)
+    total = stats["count"] + n
+    delta = mean_b - stats["mean"]
+    return {
+        "count": total,
+        "mean": stats["mean"] + delta * n / total,
+        "m2": stats["m2"] + m2_b + delta**2 * stats["count"] * n / total,
+    }
+
+
+def normalize(stats: dict, obs: jax.Array) -> jax.Array:
+    """``(o − mean) / std``, clipped to ±10 (std floored at 1e-3)."""
+    std = jnp.sqrt(stats["m2"] / jnp.maximum(stats["count"], 1.0))
+    return jnp.clip((obs - stats["mean"]) / jnp.maximum(std, 1e-3), -10.0, 10.0)
+
+
+def value(params: list, obs: jax.Array) -> jax.Array:
+    """The critic ``V(obs)``: an MLP with swish hidden layers, ``(…, o) -> (…)``."""
+    h = obs
+    for W, b in params[:-1]:
+        h = jax.nn.swish(h @ W + b)
+    W, b = params[-1]
+    return (h @ W + b)[..., 0]
+
+
+def lambda_returns(rewards, values, ended, gamma: float, lam: float):
+    """TD(λ) targets ``(H, N)`` of a window: ``rewards (H, N)``, ``values (H + 1, N)``
+    (``V(o_0) … V(o_H)``, target critic), ``ended (H, N)`` (the episode ended at
+    that step)."""
+
+    def back(g_next, x):
+        r, v_next, end = x
+        g = r + gamma * ((1.0 - lam) * v_next + lam * g_next) * (1.0 - end)
+        return g, g
+
+    _, g = jax.lax.scan(back, values[-1], (rewards, values[1:], ended.astype(rewards.dtype)), reverse=True)
+    return g
+
+
+def make_functions(
+    env,
+    horizon: int,
+    num_envs: int,
+    num_eval_envs: int,
+    gamma: float,
+    lam: float,
+    actor_optimizer,
+    critic_optimizer,
+    critic_iterations: int,
+    critic_minibatches: int,
+    target_alpha: float,
+):
+    """``(reset, iteration, evaluate)``, jitted (``evaluate((actor, stats), key)``).
+
+    ``iteration(carry, key) -> (carry, info)``: one actor step and the critic's
+    steps; ``carry = (actor, critic, target, actor_opt, critic_opt, stats,
+    state)``; ``info``: the actor loss, its gradient norm, the critic loss and
+    the window's steps (``{"ended": (H, N), name: (H, N)}``, the violations)."""
+    episode_steps = env.task_env.episode_steps
+    step = jax.vmap(env.step)
+    restart = restarter(env, num_envs)
+    discounts = gamma ** np.arange(horizon)
+
+    def window(actor, target, stats, state):
+        def body(carry, _):
+            s, alive = carry
+            s = step(s, policy(actor, normalize(stats, s.obs)))
+            ended = (s.info["t"] >= episode_steps) | (s.done > 0)
+            steps = {k: s.metrics[k] for k in VIOLATIONS if k in s.metrics}
+            return (s, alive * (1.0 - ended)), (s.reward * alive, s.obs, ended, alive, jax.lax.stop_gradient(steps))
+
+        alive0 = jnp.ones(num_envs, state.reward.dtype)
+        (state, alive), (rewards, obs, ended, alive_t, steps) = jax.lax.scan(body, (state, alive0), None, horizon)
+        tail = value(target, normalize(stats, state.obs)) * alive
+        ret = jnp.sum(jnp.asarray(discounts, rewards.dtype)[:, None] * rewards, axis=0) + gamma**horizon * tail
+        loss = -jnp.mean(ret) / horizon
+        return loss, (state, rewards, obs, ended, alive_t, steps)
+
+    def critic_loss(critic, stats, obs, targets, mask):
+        v = value(critic, normalize(stats, obs))
+        return jnp.sum(mask * (v - targets) ** 2) / jnp.maximum(jnp.sum(mask), 1.0)
+
+    @jax.jit
+    def iteration(carry, key):
+        actor, critic, target, actor_opt, critic_opt, stats, state = carry
+        k_reset, k_perm = jax.random.split(key)
+        state = jax.lax.stop_gradient(restart(state, k_reset))
+        start_obs = state.obs
+        (loss, (state, rewards, obs, ended, alive, steps)), grad = jax.value_and_grad(window, has_aux=True)(
+            actor, target, stats, state
+        )
+        finite = jnp.all(jnp.array([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grad)]))
+        grad = jax.tree.map(lambda g: jnp.where(finite, g, 0.0), grad)  # a non-finite window is skipped
+        grad_norm = optax.global_norm(grad)
+        updates, actor_opt = actor_optimizer.update(grad, actor_opt, actor)
+        actor = optax.apply_updates(actor, updates)
+        # the critic: TD(λ) targets of the window under the target critic
+        rewards, obs, ended, alive = jax.lax.stop_gradient((rewards, obs, ended, alive))
+        all_obs = jnp.concatenate([start_obs[None], obs])  # o_0 … o_H
+        values = value(target, normalize(stats, all_obs))
+        targets = lambda_returns(rewards, values, ended, gamma, lam)
+        flat = lambda a: a.reshape((horizon * num_envs,) + a.shape[2:])
+        data = (flat(all_obs[:-1]), flat(targets), flat(alive))
+
+        def critic_step(c, k):
+            critic, critic_opt = c
+            perm = jax.random.permutation(k, horizon * num_envs).reshape(critic_minibatches, -1)
+
+            def minibatch(c, idx):
+                critic, critic_opt = c
+                lc, g = jax.value_and_grad(critic_loss)(critic, stats, *(a[idx] for a in data))
+                upd, critic_opt = critic_optimizer.update(g, critic_opt, critic)
+                return (optax.apply_updates(critic, upd), critic_opt), lc
+
+            (critic, critic_opt), lc = jax.lax.scan(minibatch, (critic, critic_opt), perm)
+            return (critic, critic_opt), jnp.mean(lc)
+
+        (critic, critic_opt), lcs = jax.lax.scan(
+            critic_step, (critic, critic_opt), jax.random.split(k_perm, critic_iterations)
+        )
+        target = jax.tree.map(lambda t, c: target_alpha * t + (1.0 - target_alpha) * c, target, critic)
+        stats = update_normalizer(stats, all_obs)
+        steps = dict(steps, ended=ended)
+        carry = (actor, critic, target, actor_opt, critic_opt, stats, state)
+        return carry, {"actor_loss": loss, "grad_norm": grad_norm, "critic_loss": lcs[-1], "steps": steps}
+
+    evaluate = evaluator(env, num_eval_envs, lambda p, obs: policy(p[0], normalize(p[1], obs)))
+    batch_reset = jax.jit(lambda key: jax.vmap(env.reset)(jax.random.split(key, num_envs)))
+    return batch_reset, iteration, evaluate
+
+
+def train(
+    env_name: str,
+    seed: int = 0,
+    env_kwargs: dict | None = None,
+    num_envs: int = 32,
+    horizon: int = 25,
+    iterations: int = 200,
+    actor_learning_rate: float = 2e-3,
+    critic_learning_rate: float = 2e-3,
+    gamma: float = 0.99,
+    lam: float = 0.95,
+    critic_iterations: int = 8,
+    critic_minibatches: int = 4,
+    target_alpha: float = 0.2,
+    hidden: tuple[int, ...] = (64, 64),
+    max_grad_norm: float = 1.0,
+    num_eval_envs: int = 64,
+    num_evals: int = 11,
+    progress: bool = True,
+    on_eval=None,
+    label: str | None = None,
+) -> dict:
+    """Train one policy by SHAC (module docstring).
+
+    ``num_evals`` evaluations, evenly spaced over the ``iterations`` (the first
+    before any update, the last after the last); ``on_eval`` is called after every
+    one with the record so far.
+
+    Returns:
+        A record like :func:`qpjax.envs.apg.train`'s (``trainer`` ``"shac"``, the
+        settings under ``shac``), its ``curve`` entries also with the mean actor
+        gradient norm and critic loss since the previous evaluation."""
+    env = envs.make_core(env_name, **(env_kwargs or {}))
+    key = jax.random.PRNGKey(seed)
+    key, k_actor, k_critic, k_reset = jax.random.split(key, 4)
+    obs_size = env.observation_size
+    actor = init_policy(k_actor, (obs_size, *hidden, env.action_size))
+    critic = init_policy(k_critic, (obs_size, *hidden, 1))
+    critic[-1] = (critic[-1][0] * 100.0, critic[-1][1])  # init_policy scales the last layer for small actions
+    actor_optimizer = optax.chain(
+        optax.clip_by_global_norm(max_grad_norm), optax.adam(actor_learning_rate, b1=0.7, b2=0.95)
+    )
+    critic_optimizer = optax.adam(critic_learning_rate, b1=0.7, b2=0.95)
+    reset, iteration, evaluate = make_functions(
+        env,
+        horizon,
+        num_envs,
+        num_eval_envs,
+        gamma,
+        lam,
+        actor_optimizer,
+        critic_optimizer,
+        critic_iterations,
+        critic_minibatches,
+        target_alpha,
+    )
+    state = reset(k_reset)
+    stats = update_normalizer(init_normalizer(obs_size, state.obs.dtype), state.obs)
+    carry = (actor, critic, critic, actor_optimizer.init(actor), critic_optimizer.init(critic), stats, state)
+    counter = ViolationCounter()
+    eval_at = set(np.linspace(0, iterations, num_evals).round().astype(int).tolist())
+    curve, diagnostics, t0 = [], [], time.perf_counter()
+    bar = progress_bar(iterations * num_envs * horizon, label or f"SHAC {env_name}", progress)
+    settings = {
+        "num_envs": num_envs,
+        "horizon": horizon,
+        "iterations": iterations,
+        "actor_learning_rate": actor_learning_rate,
+        "critic_learning_rate": critic_learning_rate,
+        "gamma": gamma,
+        "lambda": lam,
+        "critic_iterations": critic_iterations,
+        "critic_minibatches": critic_minibatches,
+        "target_alpha": target_alpha,
+        "hidden": list(hidden),
+        "max_grad_norm": max_grad_norm,
+    }
+
+    def record(finished=True):
+        return {
+            "label": label or f"shac-{env_name}",
+            "env": env_name,
+            "env_kwargs": env_kwargs or {},
+            "trainer": "shac",
+            "seed": seed,
+            "shac": settings,
+            "curve": list(curve),
+            "violations": counter.summary(),
+            "wall_s": time.perf_counter() - t0,
+            "finished": finished,
+        }
+
+    for it in range(iterations + 1):
+        if it in eval_at:
+            key, k_eval = jax.random.split(key)
+            success, error = evaluate((carry[0], carry[5]), k_eval)
+            point = {
+                "step": it * num_envs * horizon,
+                "wall_s": time.perf_counter() - t0,
+                "success": float(success),
+                "position_error": float(error),
+            }
+            if diagnostics:
+                point["grad_norm"] = float(np.mean([d["grad_norm"] for d in diagnostics]))
+                point["critic_loss"] = float(np.mean([d["critic_loss"] for d in diagnostics]))
+                diagnostics.clear()
+            curve.append(point)
+            if bar is not None:
+                bar.set_postfix(success=f"{point['success']:.2f}")
+            if on_eval is not None:
+                on_eval(record(finished=False))
+        if it == iterations:
+            break
+        key, k_it = jax.random.split(key)
+        carry, info = iteration(carry, k_it)
+        info = jax.device_get(info)
+        steps = info.pop("steps")
+        counter.add_steps(steps.pop("ended"), steps)
+        diagnostics.append(info)
+        if it == 0:
+            warn_if_zero("SHAC", env_name, float(info["grad_norm"]))
+        if bar is not None:
+            bar.update(num_envs * horizon)
+    if bar is not None:
+        bar.close()
+    return record()

@@ -1,0 +1,58 @@
+"""SHAC's pieces against their definitions: the TD(λ) targets against the
+forward view (a λ-weighted mix of n-step returns, written out), the running
+observation statistics against NumPy's mean and variance of all batches."""
+
+import jax.numpy as jnp
+import numpy as np
+
+from qpjax.envs import shac
+
+
+def _forward_view(r, v, ended, gamma, lam):
+    """``G_t^λ = (1 − λ) Σ_{n=1}^{H−t−1} λ^{n−1} G_t^(n) + λ^{H−t−1} G_t^(H−t)`` with
+    ``G_t^(n) = Σ_{k<n} γᵏ r_{t+k} + γⁿ V(o_{t+n})``, cut at an episode's end (no
+    reward nor value after it)."""
+    H = len(r)
+    out = np.zeros(H)
+    for t in range(H):
+
+        def n_step(n):
+            g = 0.0
+            for k in range(n):
+                g += gamma**k * r[t + k]
+                if ended[t + k]:
+                    return g
+            return g + gamma**n * v[t + n]
+
+        out[t] = (1 - lam) * sum(lam ** (n - 1) * n_step(n) for n in range(1, H - t)) + lam ** (H - t - 1) * n_step(
+            H - t
+        )
+    return out
+
+
+def test_lambda_returns_match_the_forward_view():
+    rng = np.random.default_rng(0)
+    H, N = 7, 3
+    r, v = rng.normal(size=(H, N)), rng.normal(size=(H + 1, N))
+    ended = np.zeros((H, N), bool)
+    ended[3, 1] = True  # an episode that ends inside the window
+    ended[6, 2] = True  # ... at its last step
+    g = np.asarray(shac.lambda_returns(jnp.asarray(r), jnp.asarray(v), jnp.asarray(ended), 0.97, 0.9))
+    for i in range(N):
+        alive = np.cumprod(np.concatenate([[True], ~ended[:-1, i]])).astype(bool)  # steps before the end
+        ref = _forward_view(r[:, i], v[:, i], ended[:, i], 0.97, 0.9)
+        np.testing.assert_allclose(g[alive, i], ref[alive], rtol=1e-12)
+
+
+def test_normalizer_keeps_the_mean_and_variance_of_every_batch():
+    rng = np.random.default_rng(1)
+    batches = [rng.normal(loc=3.0, scale=s, size=(n, 4)) for s, n in ((1.0, 5), (0.1, 17), (10.0, 2))]
+    stats = shac.init_normalizer(4, jnp.float64)
+    for b in batches:
+        stats = shac.update_normalizer(stats, jnp.asarray(b))
+    every = np.concatenate(batches)
+    np.testing.assert_allclose(np.asarray(stats["mean"]), every.mean(0), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(stats["m2"]) / len(every), every.var(0), rtol=1e-12)
+    x = jnp.asarray(every[:3])
+    ref = np.clip((every[:3] - every.mean(0)) / every.std(0), -10, 10)
+    np.testing.assert_allclose(np.asarray(shac.normalize(stats, x)), ref, rtol=1e-10)
