@@ -62,7 +62,7 @@ SUITES = {
         "random and broken hierarchies, controller states and env actions: non-finite outputs, false claims",
     ),
     "ppo": ("benchmarks.train_ppo", "ppo_<name>_<config>", "PPO (brax) through the action layer and on raw actions"),
-    "apg": ("benchmarks.train_apg", "apg_<name>", "analytic policy gradient through the differentiable layer"),
+    "apg": ("benchmarks.train_apg", "<apg|shac>_<name>", "first-order training (APG, SHAC) through the layer"),
     "plot": ("benchmarks.plot", "peers", "log-log plots of the peers results"),
 }
 
