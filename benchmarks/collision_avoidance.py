@@ -47,7 +47,7 @@ import mujoco
 import numpy as np
 
 from benchmarks.common import environment, markdown_table, save, status_lines, time_jax
-from qpjax.envs.common import VIOLATIONS
+from qpjax.envs.common import violation_metrics
 from qpjax.scenarios import arm3_scene_controller
 
 DT = 0.01
@@ -220,7 +220,7 @@ def exploration(envs: int, steps: int, seed: int) -> list[dict]:
                 a = jax.random.uniform(key, (envs, env.action_size), minval=-1.0, maxval=1.0)
                 state = jax.vmap(env.step)(state, a)
                 m = state.metrics
-                return state, ({k: m[k] for k in VIOLATIONS}, m.get("qp_solved", jnp.ones(envs)))
+                return state, (violation_metrics(m), m.get("qp_solved", jnp.ones(envs)))
 
             return jax.lax.scan(tick, state, jax.random.split(keys[0], steps))[1]
 

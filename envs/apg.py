@@ -27,28 +27,38 @@ import optax
 
 from qpjax import envs
 from qpjax.envs.brax_training import ViolationCounter
-from qpjax.envs.common import VIOLATIONS
+from qpjax.envs.common import violation_metrics
 
 
-def init_policy(key, sizes: tuple[int, ...], dtype=jnp.float32) -> list:
-    """MLP parameters ``[(W, b), …]`` for layer sizes ``(obs, hidden…, action)``:
-    LeCun-normal weights, zero biases, the last layer scaled by 0.01 (the first
-    actions are near 0)."""
+def init_policy(key, sizes: tuple[int, ...], dtype=jnp.float32, last_scale: float = 0.01) -> list:
+    """MLP parameters ``[(W, b), …]`` for layer sizes ``(obs, hidden…, out)``:
+    LeCun-normal weights, zero biases, the last layer scaled by ``last_scale``
+    (0.01: a policy's first actions are near 0)."""
     params = []
     keys = jax.random.split(key, len(sizes) - 1)
     for i, (k, m, n) in enumerate(zip(keys, sizes[:-1], sizes[1:])):
-        scale = (0.01 if i == len(sizes) - 2 else 1.0) / np.sqrt(m)
+        scale = (last_scale if i == len(sizes) - 2 else 1.0) / np.sqrt(m)
         params.append((scale * jax.random.normal(k, (m, n), dtype), jnp.zeros((n,), dtype)))
     return params
 
 
-def policy(params: list, obs: jax.Array) -> jax.Array:
-    """``tanh(MLP(obs))`` with swish hidden layers; ``obs (…, o) -> action (…, a)``."""
-    h = obs
+def mlp(params: list, x: jax.Array) -> jax.Array:
+    """The MLP with swish hidden layers and a linear output, ``(…, i) -> (…, o)``."""
+    h = x
     for W, b in params[:-1]:
         h = jax.nn.swish(h @ W + b)
     W, b = params[-1]
-    return jnp.tanh(h @ W + b)
+    return h @ W + b
+
+
+def policy(params: list, obs: jax.Array) -> jax.Array:
+    """``tanh(MLP(obs))``; ``obs (…, o) -> action (…, a)``."""
+    return jnp.tanh(mlp(params, obs))
+
+
+def episode_ended(state, episode_steps: int) -> jax.Array:
+    """Per env, whether its episode is over: its time is up or its physics diverged."""
+    return (state.info["t"] >= episode_steps) | (state.done > 0)
 
 
 def restarter(env, num_envs: int):
@@ -59,7 +69,7 @@ def restarter(env, num_envs: int):
 
     def restart(state, key):
         fresh = reset(jax.random.split(key, num_envs))
-        over = (state.info["t"] >= episode_steps) | (state.done > 0)
+        over = episode_ended(state, episode_steps)
         return jax.tree.map(lambda a, b: jnp.where(over.reshape(over.shape + (1,) * (a.ndim - 1)), a, b), fresh, state)
 
     return restart
@@ -105,6 +115,86 @@ def warn_if_zero(trainer: str, env_name: str, grad_norm: float) -> None:
         )
 
 
+def run_training(
+    *,
+    trainer: str,
+    env_name: str,
+    env_kwargs: dict | None,
+    seed: int,
+    label: str | None,
+    settings: dict,
+    key: jax.Array,
+    iterations: int,
+    steps_per_iteration: int,
+    num_evals: int,
+    evaluate,
+    iterate,
+    progress: bool,
+    on_eval,
+) -> dict:
+    """The first-order trainers' loop and record.
+
+    ``iterations`` calls of ``iterate(key) -> info``: ``info["steps"]`` the
+    window's steps (``{"ended": (H, N), name: (H, N)}``, counted by a
+    :class:`~qpjax.envs.brax_training.ViolationCounter`), ``info["grad_norm"]``
+    the actor gradient's norm (a warning where the first is zero), other
+    scalars diagnostics averaged into the next evaluation's curve entry.
+    ``num_evals`` calls of ``evaluate(key) -> (success rate, mean position
+    error)``, evenly spaced (the first before any update, the last after the
+    last); ``on_eval`` gets the record after every one. The record is
+    :func:`train`'s, its settings under ``trainer``."""
+    counter = ViolationCounter()
+    eval_at = set(np.linspace(0, iterations, num_evals).round().astype(int).tolist())
+    curve, diagnostics, t0 = [], [], time.perf_counter()
+    bar = progress_bar(iterations * steps_per_iteration, label or f"{trainer.upper()} {env_name}", progress)
+
+    def record(finished=True):
+        return {
+            "label": label or f"{trainer}-{env_name}",
+            "env": env_name,
+            "env_kwargs": env_kwargs or {},
+            "trainer": trainer,
+            "seed": seed,
+            trainer: settings,
+            "curve": list(curve),
+            "violations": counter.summary(),
+            "wall_s": time.perf_counter() - t0,
+            "finished": finished,
+        }
+
+    for it in range(iterations + 1):
+        if it in eval_at:
+            key, k_eval = jax.random.split(key)
+            success, error = evaluate(k_eval)
+            point = {
+                "step": it * steps_per_iteration,
+                "wall_s": time.perf_counter() - t0,
+                "success": float(success),
+                "position_error": float(error),
+            }
+            point.update({k: float(np.mean([d[k] for d in diagnostics])) for k in (diagnostics or [{}])[0]})
+            diagnostics.clear()
+            curve.append(point)
+            if bar is not None:
+                bar.set_postfix(success=f"{point['success']:.2f}")
+            if on_eval is not None:
+                on_eval(record(finished=False))
+        if it == iterations:
+            break
+        key, k_it = jax.random.split(key)
+        info = jax.device_get(iterate(k_it))
+        steps = info.pop("steps")
+        counter.add_steps(steps.pop("ended"), steps)
+        if it == 0:
+            warn_if_zero(trainer.upper(), env_name, float(info["grad_norm"]))
+        diagnostics.append(info)
+        if bar is not None:
+            bar.update(steps_per_iteration)
+    if bar is not None:
+        bar.close()
+    return record()
+
+
 def make_functions(env, horizon: int, num_envs: int, num_eval_envs: int):
     """``(reset, loss_and_grad, evaluate)``, jitted: the batched reset, the window's
     loss with its gradient, the carried states and the window's steps
@@ -118,8 +208,7 @@ def make_functions(env, horizon: int, num_envs: int, num_eval_envs: int):
     def window(params, state):
         def body(s, _):
             s = step(s, policy(params, s.obs))
-            steps = {k: s.metrics[k] for k in VIOLATIONS if k in s.metrics}
-            steps["ended"] = (s.info["t"] >= episode_steps) | (s.done > 0)
+            steps = dict(violation_metrics(s.metrics), ended=episode_ended(s, episode_steps))
             return s, (s.reward, jax.lax.stop_gradient(steps))
 
         state, (rewards, steps) = jax.lax.scan(body, state, None, horizon)
@@ -163,8 +252,9 @@ def train(
         A record like :func:`qpjax.envs.training.train`'s: ``label``, ``env``,
         ``env_kwargs``, ``trainer`` (``"apg"``), ``seed``, ``apg`` (the settings
         above); ``curve``, one entry per evaluation ``{"step", "wall_s",
-        "success", "position_error"}`` (env steps, seconds since the start, eval
-        success rate, mean position error per step); ``wall_s``, seconds from the
+        "success", "position_error", "grad_norm"}`` (env steps, seconds since the
+        start, eval success rate, mean position error per step, the mean policy
+        gradient norm since the previous evaluation); ``wall_s``, seconds from the
         start to the return (or to the evaluation, for ``on_eval``'s records);
         ``finished`` (``False`` in ``on_eval``'s records); ``violations``, the
         training episodes' hard-limit violations (as PPO's). Nothing is read off the
@@ -177,60 +267,35 @@ def train(
     opt_state = optimizer.init(params)
     reset, loss_and_grad, evaluate = make_functions(env, horizon, num_envs, num_eval_envs)
     state = reset(k_reset)
-    counter = ViolationCounter()
-    eval_at = set(np.linspace(0, iterations, num_evals).round().astype(int).tolist())
-    curve, t0 = [], time.perf_counter()
-    bar = progress_bar(iterations * num_envs * horizon, label or f"APG {env_name}", progress)
 
-    def record(finished=True):
-        return {
-            "label": label or f"apg-{env_name}",
-            "env": env_name,
-            "env_kwargs": env_kwargs or {},
-            "trainer": "apg",
-            "seed": seed,
-            "apg": {
-                "num_envs": num_envs,
-                "horizon": horizon,
-                "iterations": iterations,
-                "learning_rate": learning_rate,
-                "hidden": list(hidden),
-                "max_grad_norm": max_grad_norm,
-            },
-            "curve": list(curve),
-            "violations": counter.summary(),
-            "wall_s": time.perf_counter() - t0,
-            "finished": finished,
-        }
-
-    for it in range(iterations + 1):
-        if it in eval_at:
-            key, k_eval = jax.random.split(key)
-            success, error = evaluate(params, k_eval)
-            curve.append(
-                {
-                    "step": it * num_envs * horizon,
-                    "wall_s": time.perf_counter() - t0,
-                    "success": float(success),
-                    "position_error": float(error),
-                }
-            )
-            if bar is not None:
-                bar.set_postfix(success=f"{curve[-1]['success']:.2f}")
-            if on_eval is not None:
-                on_eval(record(finished=False))
-        if it == iterations:
-            break
-        key, k_step = jax.random.split(key)
-        loss, grad, state, steps = loss_and_grad(params, state, k_step)
-        steps = jax.device_get(steps)
-        counter.add_steps(steps.pop("ended"), steps)
-        if it == 0:
-            warn_if_zero("APG", env_name, float(optax.global_norm(grad)))
+    def iterate(k):
+        nonlocal params, opt_state, state
+        loss, grad, state, steps = loss_and_grad(params, state, k)
         updates, opt_state = optimizer.update(grad, opt_state, params)
         params = optax.apply_updates(params, updates)
-        if bar is not None:
-            bar.update(num_envs * horizon)
-    if bar is not None:
-        bar.close()
-    return record()
+        return {"steps": steps, "grad_norm": optax.global_norm(grad)}
+
+    settings = {
+        "num_envs": num_envs,
+        "horizon": horizon,
+        "iterations": iterations,
+        "learning_rate": learning_rate,
+        "hidden": list(hidden),
+        "max_grad_norm": max_grad_norm,
+    }
+    return run_training(
+        trainer="apg",
+        env_name=env_name,
+        env_kwargs=env_kwargs,
+        seed=seed,
+        label=label,
+        settings=settings,
+        key=key,
+        iterations=iterations,
+        steps_per_iteration=num_envs * horizon,
+        num_evals=num_evals,
+        evaluate=lambda k: evaluate(params, k),
+        iterate=iterate,
+        progress=progress,
+        on_eval=on_eval,
+    )

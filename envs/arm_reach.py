@@ -49,6 +49,7 @@ from mujoco import mjx
 
 from qpjax import distance, kinematics, models, rotation
 from qpjax.constraints.collision import geom_pair_ids
+from qpjax.constraints.joint import joint_velocity_limits
 from qpjax.envs.common import (
     POSITION_TOLERANCE,
     VELOCITY_TOLERANCE,
@@ -118,10 +119,8 @@ class ArmReach(TaskEnv):
         self.torque_range = jnp.asarray(self.model.actuator_ctrlrange.T)
         self.action_scale = self.torque_max
         self.limited = jnp.asarray(self.model.jnt_limited.astype(bool))
-        nid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_NUMERIC, "velocity_limit")
-        self.velocity_limit = (
-            None if nid < 0 else jnp.asarray(self.model.numeric(nid).data[: self.model.nv])
-        )  # every joint is a hinge: one value a joint
+        limits = joint_velocity_limits(self.model)  # every joint is a hinge: one dof a joint
+        self.velocity_limit = None if limits is None else jnp.asarray([limits[j] for j in range(self.model.njnt)])
         self.obstacle_pairs = OBSTACLE_PAIRS.get(robot)
         self._least_distance = (
             None

@@ -67,6 +67,7 @@ class AUVStationKeeping(TaskEnv):
         self.max_current = float(max_current)
         self.target_range, self.yaw_range = float(target_range), float(yaw_range)
         self.body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "hull")
+        self.thrust_range = jnp.asarray(self.model.actuator_ctrlrange.T)  # (2, nu): low, high
 
     @property
     def observation_size(self) -> int:
@@ -118,8 +119,8 @@ class AUVStationKeeping(TaskEnv):
         )
         out = finish_step(state, data, info, obs, reward, ep, er, success, self.episode_steps)
         # the hard-limit violation a vehicle has (qpjax.envs.common): a thrust beyond its range
-        low, high = (jnp.asarray(r, thrust.dtype) for r in self.model.actuator_ctrlrange.T)
-        return out.replace(metrics=dict(out.metrics, saturation=saturated(thrust, low, high)))
+        saturation = saturated(thrust, *self.thrust_range.astype(thrust.dtype))
+        return out.replace(metrics=dict(out.metrics, saturation=saturation))
 
     def pose(self, data: mjx.Data):
         return data.xpos[self.body], data.xmat[self.body].reshape(3, 3)

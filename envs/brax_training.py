@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 
-from qpjax.envs.common import VIOLATIONS
+from qpjax.envs.common import violation_metrics
 from qpjax.errors import ConfigurationError
 
 BRAX_KEYS = ("steps", "truncation", "episode_done", "episode_metrics")
@@ -53,6 +53,7 @@ class ViolationCounter:
     def __init__(self):
         self.episodes, self.steps = 0, 0
         self.counts: dict[str, dict[str, int]] = {}
+        self._running = None  # add_steps: the running episodes' (lengths, counts)
 
     def add(self, done, lengths, counts) -> None:
         """Add the episodes that ended (``done (…, B)`` bool), their ``lengths`` and
@@ -72,10 +73,9 @@ class ViolationCounter:
         steps' violation metrics; an episode running at the window's end goes on in
         the next window's call."""
         ended = np.asarray(ended, bool)
-        running = getattr(self, "_running", None)
-        if running is None or running[0].shape != ended.shape[1:]:
-            running = (np.zeros(ended.shape[1:], int), {k: np.zeros(ended.shape[1:], int) for k in metrics})
-        length, counts = running
+        if self._running is None:
+            self._running = (np.zeros(ended.shape[1:], int), {k: np.zeros(ended.shape[1:], int) for k in metrics})
+        length, counts = self._running
         for t in range(ended.shape[0]):
             length += 1
             for k, m in metrics.items():
@@ -84,7 +84,6 @@ class ViolationCounter:
             length[ended[t]] = 0
             for c in counts.values():
                 c[ended[t]] = 0
-        self._running = (length, counts)
 
     def summary(self) -> dict:
         jax.effects_barrier()  # the callbacks of steps already dispatched
@@ -129,7 +128,7 @@ class AutoReset:
         state = self.env.reset(keys[:, 0])
         state.info["reset_key"] = keys[:, 1]
         if self.counter is not None:
-            state.info[COUNTS] = {k: jnp.zeros(keys.shape[:1], jnp.int32) for k in VIOLATIONS if k in state.metrics}
+            state.info[COUNTS] = {k: jnp.zeros(keys.shape[:1], jnp.int32) for k in violation_metrics(state.metrics)}
             state.info[COUNTS + "_length"] = jnp.zeros(keys.shape[:1], jnp.int32)
         return state
 

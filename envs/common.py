@@ -80,6 +80,11 @@ def control_steps(model, control_dt: float, episode_seconds: float) -> tuple[int
     return n_substeps, int(round(episode_seconds / control_dt))
 
 
+def violation_metrics(metrics: dict) -> dict:
+    """The :data:`VIOLATIONS` among a step's ``metrics`` (those the env reports)."""
+    return {k: metrics[k] for k in VIOLATIONS if k in metrics}
+
+
 def saturated(command, low, high):
     """1.0 where some entry of ``command`` lies beyond ``[low, high]`` by more than
     1e-6 of the range (MuJoCo clamps it), else 0.0."""

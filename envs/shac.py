@@ -31,17 +31,14 @@ PPO's are.
 
 from __future__ import annotations
 
-import time
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 
 from qpjax import envs
-from qpjax.envs.apg import evaluator, init_policy, policy, progress_bar, restarter, warn_if_zero
-from qpjax.envs.brax_training import ViolationCounter
-from qpjax.envs.common import VIOLATIONS
+from qpjax.envs.apg import episode_ended, evaluator, init_policy, mlp, policy, restarter, run_training
+from qpjax.envs.common import violation_metrics
 
 
 def init_normalizer(size: int, dtype=jnp.float32) -> dict:
@@ -71,12 +68,8 @@ def normalize(stats: dict, obs: jax.Array) -> jax.Array:
 
 
 def value(params: list, obs: jax.Array) -> jax.Array:
-    """The critic ``V(obs)``: an MLP with swish hidden layers, ``(…, o) -> (…)``."""
-    h = obs
-    for W, b in params[:-1]:
-        h = jax.nn.swish(h @ W + b)
-    W, b = params[-1]
-    return (h @ W + b)[..., 0]
+    """The critic ``V(obs)``: :func:`~qpjax.envs.apg.mlp` with one output, ``(…, o) -> (…)``."""
+    return mlp(params, obs)[..., 0]
 
 
 def lambda_returns(rewards, values, ended, gamma: float, lam: float):
@@ -121,8 +114,8 @@ def make_functions(
         def body(carry, _):
             s, alive = carry
             s = step(s, policy(actor, normalize(stats, s.obs)))
-            ended = (s.info["t"] >= episode_steps) | (s.done > 0)
-            steps = {k: s.metrics[k] for k in VIOLATIONS if k in s.metrics}
+            ended = episode_ended(s, episode_steps)
+            steps = violation_metrics(s.metrics)
             return (s, alive * (1.0 - ended)), (s.reward * alive, s.obs, ended, alive, jax.lax.stop_gradient(steps))
 
         alive0 = jnp.ones(num_envs, state.reward.dtype)
@@ -216,14 +209,13 @@ def train(
     Returns:
         A record like :func:`qpjax.envs.apg.train`'s (``trainer`` ``"shac"``, the
         settings under ``shac``), its ``curve`` entries also with the mean actor
-        gradient norm and critic loss since the previous evaluation."""
+        loss and critic loss since the previous evaluation."""
     env = envs.make_core(env_name, **(env_kwargs or {}))
     key = jax.random.PRNGKey(seed)
     key, k_actor, k_critic, k_reset = jax.random.split(key, 4)
     obs_size = env.observation_size
     actor = init_policy(k_actor, (obs_size, *hidden, env.action_size))
-    critic = init_policy(k_critic, (obs_size, *hidden, 1))
-    critic[-1] = (critic[-1][0] * 100.0, critic[-1][1])  # init_policy scales the last layer for small actions
+    critic = init_policy(k_critic, (obs_size, *hidden, 1), last_scale=1.0)
     actor_optimizer = optax.chain(
         optax.clip_by_global_norm(max_grad_norm), optax.adam(actor_learning_rate, b1=0.7, b2=0.95)
     )
@@ -244,10 +236,12 @@ def train(
     state = reset(k_reset)
     stats = update_normalizer(init_normalizer(obs_size, state.obs.dtype), state.obs)
     carry = (actor, critic, critic, actor_optimizer.init(actor), critic_optimizer.init(critic), stats, state)
-    counter = ViolationCounter()
-    eval_at = set(np.linspace(0, iterations, num_evals).round().astype(int).tolist())
-    curve, diagnostics, t0 = [], [], time.perf_counter()
-    bar = progress_bar(iterations * num_envs * horizon, label or f"SHAC {env_name}", progress)
+
+    def iterate(k):
+        nonlocal carry
+        carry, info = iteration(carry, k)
+        return info
+
     settings = {
         "num_envs": num_envs,
         "horizon": horizon,
@@ -262,52 +256,19 @@ def train(
         "hidden": list(hidden),
         "max_grad_norm": max_grad_norm,
     }
-
-    def record(finished=True):
-        return {
-            "label": label or f"shac-{env_name}",
-            "env": env_name,
-            "env_kwargs": env_kwargs or {},
-            "trainer": "shac",
-            "seed": seed,
-            "shac": settings,
-            "curve": list(curve),
-            "violations": counter.summary(),
-            "wall_s": time.perf_counter() - t0,
-            "finished": finished,
-        }
-
-    for it in range(iterations + 1):
-        if it in eval_at:
-            key, k_eval = jax.random.split(key)
-            success, error = evaluate((carry[0], carry[5]), k_eval)
-            point = {
-                "step": it * num_envs * horizon,
-                "wall_s": time.perf_counter() - t0,
-                "success": float(success),
-                "position_error": float(error),
-            }
-            if diagnostics:
-                point["grad_norm"] = float(np.mean([d["grad_norm"] for d in diagnostics]))
-                point["critic_loss"] = float(np.mean([d["critic_loss"] for d in diagnostics]))
-                diagnostics.clear()
-            curve.append(point)
-            if bar is not None:
-                bar.set_postfix(success=f"{point['success']:.2f}")
-            if on_eval is not None:
-                on_eval(record(finished=False))
-        if it == iterations:
-            break
-        key, k_it = jax.random.split(key)
-        carry, info = iteration(carry, k_it)
-        info = jax.device_get(info)
-        steps = info.pop("steps")
-        counter.add_steps(steps.pop("ended"), steps)
-        diagnostics.append(info)
-        if it == 0:
-            warn_if_zero("SHAC", env_name, float(info["grad_norm"]))
-        if bar is not None:
-            bar.update(num_envs * horizon)
-    if bar is not None:
-        bar.close()
-    return record()
+    return run_training(
+        trainer="shac",
+        env_name=env_name,
+        env_kwargs=env_kwargs,
+        seed=seed,
+        label=label,
+        settings=settings,
+        key=key,
+        iterations=iterations,
+        steps_per_iteration=num_envs * horizon,
+        num_evals=num_evals,
+        evaluate=lambda k: evaluate((carry[0], carry[5]), k),
+        iterate=iterate,
+        progress=progress,
+        on_eval=on_eval,
+    )

@@ -68,8 +68,10 @@ def model_position_limits(ctx: BuildContext, idx: np.ndarray) -> tuple[np.ndarra
     return np.asarray(lo), np.asarray(hi)
 
 
-def model_velocity_limits(ctx: BuildContext, idx: np.ndarray) -> np.ndarray | None:
-    m = ctx.model
+def joint_velocity_limits(m: mujoco.MjModel) -> dict[int, float] | None:
+    """``{joint id: limit}`` of the hinge and slide joints from the model's custom
+    numeric ``velocity_limit`` (one value per hinge/slide joint, in joint order);
+    None without it."""
     nid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, "velocity_limit")
     if nid < 0:
         return None
@@ -84,7 +86,12 @@ def model_velocity_limits(ctx: BuildContext, idx: np.ndarray) -> np.ndarray | No
         raise ModelError(
             f"custom numeric 'velocity_limit' has {size} values; the model has {len(hinge_slide)} hinge/slide joints"
         )
-    return np.asarray([data[hinge_slide.index(j)] for j in _joint_ids(ctx, idx)])
+    return {j: float(v) for j, v in zip(hinge_slide, data)}
+
+
+def model_velocity_limits(ctx: BuildContext, idx: np.ndarray) -> np.ndarray | None:
+    limits = joint_velocity_limits(ctx.model)
+    return None if limits is None else np.asarray([limits[j] for j in _joint_ids(ctx, idx)])
 
 
 def _is_force_actuator(m: mujoco.MjModel, a: int) -> bool:
