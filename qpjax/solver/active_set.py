@@ -58,21 +58,28 @@ class Refined(NamedTuple):
 
 def _forward(T, b, keep):
     """``y`` with ``Σ_{j≤i} T_ij y_j = b_i`` on the kept rows of lower-triangular ``T``, 0 on the others."""
+    k = T.shape[0]
+    if k == 0:
+        return b
+    Ts, bs, ks = linalg.entries(T), linalg.entries(b), linalg.entries(keep)
     y = []
-    for i in range(T.shape[0]):
-        s = b[i] - sum((T[i, j] * y[j] for j in range(i)), jnp.zeros((), b.dtype))
-        y.append(jnp.where(keep[i], s / jnp.where(keep[i], T[i, i], 1.0), 0.0))
-    return jnp.stack(y) if y else b
+    for i in range(k):
+        s = linalg.minus_dot(bs[i], Ts[i][:i], y)
+        y.append(jax.lax.select(ks[i], s / jax.lax.select(ks[i], Ts[i][i], jnp.ones_like(s)), jnp.zeros_like(s)))
+    return linalg.assemble(y, (k,))
 
 
 def _backward(T, b, keep, free):
     """``z`` with ``Σ_{j≥i} T_ji z_j = b_i`` on the kept rows (``Tᵀz = b``), ``free`` on the others."""
     k = T.shape[0]
+    if k == 0:
+        return b
+    Ts, bs, ks, fs = linalg.entries(T), linalg.entries(b), linalg.entries(keep), linalg.entries(free)
     z = [None] * k
     for i in reversed(range(k)):
-        s = b[i] - sum((T[j, i] * z[j] for j in range(i + 1, k)), jnp.zeros((), b.dtype))
-        z[i] = jnp.where(keep[i], s / jnp.where(keep[i], T[i, i], 1.0), free[i])
-    return jnp.stack(z) if z else b
+        s = linalg.minus_dot(bs[i], [Ts[j][i] for j in range(i + 1, k)], z[i + 1 :])
+        z[i] = jax.lax.select(ks[i], s / jax.lax.select(ks[i], Ts[i][i], jnp.ones_like(s)), fs[i])
+    return linalg.assemble(z, (k,))
 
 
 def equality_qp(

@@ -81,4 +81,6 @@ def gap_bound(
         return z @ s + 0.5 * (y @ (Q0 @ y)) + jnp.sum(push)
 
     z = jnp.maximum(z, 0.0)
-    return jax.lax.stop_gradient(jnp.minimum(bound(z), bound(jnp.where(z >= s, z, 0.0))))
+    # both multiplier sets in one traced bound (its solve batched over the two)
+    both = jax.vmap(bound)(jnp.stack([z, jnp.where(z >= s, z, 0.0)]))
+    return jax.lax.stop_gradient(jnp.min(both))

@@ -49,9 +49,10 @@ from qpjax.solver.terms import Equality, Inequality
 
 # primal active-set steps from the interior point's answer: a level with held
 # rows may have to release some, one step each; a level without only corrects
-# the interior point's active set
+# the interior point's active set (float32, 1024 Panda states: at 2 steps one
+# 2-level state's level 0 and two 3-level states were left one step short)
 REFINE_ITERATIONS = 6
-REFINE_ITERATIONS_UNHELD = 2
+REFINE_ITERATIONS_UNHELD = 3
 
 
 class Level(NamedTuple):
@@ -368,8 +369,9 @@ def solve_level_nullspace(
         x_ref, z_ref = x_E + w_ref, ref.z
 
     # 3. certificates; the first candidate that passes is the answer
-    res_ref, gap_ref = _certify(opts, posed, lv, sigma, x_E, x_ref, z_ref)
-    res_ipm, gap_ipm = _certify(opts, posed, lv, sigma, x_E, x_ipm, z_ipm)
+    # both candidates in one traced certificate (batched over the two)
+    certify = lambda x, z: _certify(opts, posed, lv, sigma, x_E, x, z)
+    (res_ref, res_ipm), (gap_ref, gap_ipm) = jax.vmap(certify)(jnp.stack([x_ref, x_ipm]), jnp.stack([z_ref, z_ipm]))
     passes = lambda r, gp: (r <= opts.status_tolerance) & (gp <= opts.cost_tolerance)
     # (where no working set was found, the refined point is the cost's minimiser
     # without rows: a candidate like any other)

@@ -14,9 +14,30 @@ import jax.numpy as jnp
 def _dot(a, b):
     """``Σ a_k b_k`` over two Python lists of scalars (0 for empty lists)."""
     out = 0.0
-    for u, v in zip(a, b):
-        out = out + u * v
+    for k, (u, v) in enumerate(zip(a, b)):
+        out = u * v if k == 0 else out + u * v
     return out
+
+
+def minus_dot(c: jax.Array, a: list, b: list) -> jax.Array:
+    """``c − Σ a_k b_k`` (``c`` itself for empty lists: no operation)."""
+    return c - _dot(a, b) if len(a) else c
+
+
+def entries(A: jax.Array) -> list:
+    """The entries of ``A`` (``(n,)`` or ``(n, m)``) as ``(1,)`` arrays, a list
+    (of rows), by one ``split``: indexing each entry would trace a slice and a
+    squeeze per entry, and each use again."""
+    flat = jax.lax.split(A.reshape(-1), [1] * A.size)
+    if A.ndim == 1:
+        return list(flat)
+    m = A.shape[1]
+    return [list(flat[i * m : (i + 1) * m]) for i in range(A.shape[0])]
+
+
+def assemble(entries: list, shape: tuple) -> jax.Array:
+    """The array of ``shape`` from its entries in row-major order (``(1,)`` arrays): one concatenate."""
+    return jnp.concatenate(entries).reshape(shape)
 
 
 # Up to this size the factorisation and solves are unrolled into scalar
@@ -62,15 +83,16 @@ def cholesky(H: jax.Array) -> jax.Array:
     if n > SCALAR_UNROLL_MAX_N:
         return _cholesky_columns(H)
     tiny = jnp.finfo(H.dtype).tiny
+    Hs = entries(H)
     L = [[None] * n for _ in range(n)]
     for j in range(n):
-        pivot = jnp.sqrt(jnp.maximum(H[j, j] - _dot(L[j][:j], L[j][:j]), tiny))
+        pivot = jnp.sqrt(jnp.maximum(minus_dot(Hs[j][j], L[j][:j], L[j][:j]), tiny))
         L[j][j] = pivot
         inv = 1.0 / pivot
         for i in range(j + 1, n):
-            L[i][j] = (H[i, j] - _dot(L[i][:j], L[j][:j])) * inv
-    zero = jnp.zeros((), H.dtype)
-    return jnp.stack([jnp.stack([L[i][j] if j <= i else zero for j in range(n)]) for i in range(n)])
+            L[i][j] = minus_dot(Hs[i][j], L[i][:j], L[j][:j]) * inv
+    zero = jnp.zeros((1,), H.dtype)
+    return assemble([L[i][j] if j <= i else zero for i in range(n) for j in range(n)], (n, n))
 
 
 def cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
@@ -78,14 +100,14 @@ def cho_solve(L: jax.Array, b: jax.Array) -> jax.Array:
     n = L.shape[-1]
     if n > SCALAR_UNROLL_MAX_N:
         return _cho_solve_columns(L, b)
-    Ls = [[L[i, j] for j in range(i + 1)] for i in range(n)]
+    Ls, bs = entries(L), entries(b)
     y = []
     for i in range(n):
-        y.append((b[i] - _dot(Ls[i][:i], y)) / Ls[i][i])
+        y.append(minus_dot(bs[i], Ls[i][:i], y) / Ls[i][i])
     x = [None] * n
     for i in reversed(range(n)):
-        x[i] = (y[i] - _dot([Ls[k][i] for k in range(i + 1, n)], x[i + 1 :])) / Ls[i][i]
-    return jnp.stack(x)
+        x[i] = minus_dot(y[i], [Ls[k][i] for k in range(i + 1, n)], x[i + 1 :]) / Ls[i][i]
+    return assemble(x, (n,))
 
 
 def back_substitute(R: jax.Array, y: jax.Array) -> jax.Array:
@@ -98,10 +120,11 @@ def back_substitute(R: jax.Array, y: jax.Array) -> jax.Array:
         for i in reversed(range(n)):
             x = x.at[i].set((y[i] - jnp.sum(R[i] * x)) / R[i, i])
         return x
+    Rs, ys = entries(R), entries(y)
     x = [None] * n
     for i in reversed(range(n)):
-        x[i] = (y[i] - _dot([R[i, j] for j in range(i + 1, n)], x[i + 1 :])) / R[i, i]
-    return jnp.stack(x)
+        x[i] = minus_dot(ys[i], Rs[i][i + 1 :], x[i + 1 :]) / Rs[i][i]
+    return assemble(x, (n,))
 
 
 def add_diagonal(Q: jax.Array, c: float | jax.Array) -> jax.Array:

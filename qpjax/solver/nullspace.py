@@ -46,21 +46,28 @@ def _orthonormal_rows(F: jax.Array, rtol: float) -> tuple[jax.Array, jax.Array]:
     matrix–vector products with the rows before it: O(r) expressions, not
     O(r²)). A row whose remainder is below ``rtol`` times the largest row norm
     is dependent: its row of ``Q`` and its diagonal entry of ``T`` are 0."""
-    r, _ = F.shape
+    r, n = F.shape
     dtype = F.dtype
     threshold = jnp.maximum(rtol * jnp.max(jnp.sqrt(jnp.sum(F * F, axis=1))), 1e3 * jnp.finfo(dtype).tiny)
-    Q = jnp.zeros_like(F)
-    T = jnp.zeros((r, r), dtype)
+    rows = jax.lax.split(F, [1] * r, axis=0) if r else []
+    Q = jnp.zeros((0, n), dtype)  # the orthonormal rows so far
+    T_rows = []
     for i in range(r):
-        v, c = F[i], jnp.zeros((i,), dtype)
-        for _ in range(2 if i else 0):  # "twice is enough" (Kahan–Parlett) for orthogonality in float32
-            ci = jnp.sum(Q[:i] * v[None, :], axis=1)
-            v = v - jnp.sum(Q[:i] * ci[:, None], axis=0)
-            c = c + ci
+        v, c = rows[i].reshape(n), jnp.zeros((0,), dtype)
+        for k in range(2 if i else 0):  # "twice is enough" (Kahan–Parlett) for orthogonality in float32
+            ci = jnp.sum(Q * v[None, :], axis=1)
+            v = v - jnp.sum(Q * ci[:, None], axis=0)
+            c = ci if k == 0 else c + ci
         norm = jnp.sqrt(jnp.sum(v * v))
         keep = norm > threshold
-        Q = Q.at[i].set(jnp.where(keep, v / jnp.where(keep, norm, 1.0), 0.0))
-        T = T.at[i, :i].set(c).at[i, i].set(jnp.where(keep, norm, 0.0))
+        zero = jnp.zeros_like(norm)
+        # lax.select, not jnp.where: this runs once per row of every stack (trace time)
+        q = jax.lax.select(
+            jnp.broadcast_to(keep, v.shape), v / jax.lax.select(keep, norm, zero + 1.0), jnp.zeros_like(v)
+        )
+        Q = jnp.concatenate([Q, q[None, :]])
+        T_rows.append(jnp.concatenate([c, jax.lax.select(keep, norm, zero)[None], jnp.zeros((r - i - 1,), dtype)]))
+    T = jnp.stack(T_rows) if r else jnp.zeros((0, 0), dtype)
     return Q, T
 
 
