@@ -11,7 +11,8 @@ sizes the Panda controllers freeze. Columns: ``trace`` (Python to jaxpr),
 ``mjx.step``'s, and the jaxpr's equation count (nested ones included). With
 ``--breakdown`` XLA compiles each controller again at backend optimisation
 level 0: what that takes is XLA's HLO passes and unoptimised code generation,
-the rest of ``compile`` is LLVM's optimisation. Every row is a fresh function
+the rest of ``compile`` is LLVM's optimisation; it also counts each controller's
+equations by the qpjax module that emitted them. Every row is a fresh function
 and JAX's persistent compilation cache is off for the run.
 
     python -m benchmarks.compile_times [--grad] [--breakdown] [--levels 2L 3L]
@@ -49,6 +50,30 @@ def _equations(jaxpr) -> int:
     return count
 
 
+def _source(eqn) -> str:
+    """The qpjax (or envs) module whose code emitted ``eqn``: its innermost frame there."""
+    tb = eqn.source_info.traceback
+    for frame in tb.frames if tb is not None else ():
+        for root in ("/qpjax/", "/envs/"):
+            if root in frame.file_name:
+                return root.strip("/") + "/" + frame.file_name.rsplit(root, 1)[1]
+    return "elsewhere (jax's own functions, mjx)"
+
+
+def equations_by_source(jaxpr, counts: dict | None = None) -> dict:
+    """Equations of ``jaxpr`` (nested ones included) per source module of :func:`_source`."""
+    counts = {} if counts is None else counts
+    for eqn in jaxpr.eqns:
+        key = _source(eqn)
+        counts[key] = counts.get(key, 0) + 1
+        for p in eqn.params.values():
+            for q in p if isinstance(p, (tuple, list)) else (p,):
+                inner = getattr(q, "jaxpr", q)
+                if hasattr(inner, "eqns"):
+                    equations_by_source(inner, counts)
+    return counts
+
+
 def lower_and_compile(fn, *args, breakdown: bool = False) -> dict:
     """Seconds to trace, lower and compile a fresh ``jax.jit(fn)``; with
     ``breakdown``, also to compile it at XLA backend optimisation level 0."""
@@ -67,6 +92,7 @@ def lower_and_compile(fn, *args, breakdown: bool = False) -> dict:
         "equations": _equations(traced.jaxpr.jaxpr),
     }
     if breakdown:
+        row["by_source"] = dict(sorted(equations_by_source(traced.jaxpr.jaxpr).items(), key=lambda kv: -kv[1]))
         t = time.perf_counter()
         lowered.compile(compiler_options={"xla_backend_optimization_level": 0})
         row["compile_o0_s"] = time.perf_counter() - t
@@ -147,6 +173,14 @@ def main(argv=None) -> int:
     if args.breakdown:
         columns += [("XLA at O0 s", "compile_o0_s", ".2f"), ("LLVM optimisation s", "llvm_optimisation_s", ".2f")]
     lines += markdown_table(rows, columns)
+    sourced = [r for r in rows if "by_source" in r]
+    if sourced:
+        sources = list(dict.fromkeys(k for r in sourced for k in r["by_source"]))
+        lines += ["", "jaxpr equations by the module that emitted them:", ""]
+        lines += markdown_table(
+            [{"module": k, **{r["what"]: r["by_source"].get(k, 0) for r in sourced}} for k in sources],
+            [("module", "module", "s")] + [(r["what"], r["what"], "d") for r in sourced],
+        )
     save("compile_times", {"environment": env, "rows": rows}, "\n".join(lines) + "\n")
     return 0
 

@@ -112,6 +112,10 @@ class GymEnv(gymnasium.Env):
 class GymVectorEnv(gymnasium.vector.VectorEnv):
     """``num_envs`` envs of a pure JAX core, stepped in one jitted call on the device(s).
 
+    Same-step autoreset: on a step where an episode ended, the reset (compiled at
+    :meth:`reset`) draws fresh episodes and a jitted merge swaps them in, so the
+    step's own program does not contain the reset and compiles faster.
+
     ``mesh``: a :func:`qpjax.sharding.batch_mesh` to split the batch over several
     devices; ``"auto"`` (default) uses all local devices when there are several
     and ``num_envs`` is a multiple of their number; ``None`` keeps one device.
@@ -138,21 +142,24 @@ class GymVectorEnv(gymnasium.vector.VectorEnv):
         def reset(keys):
             return jax.vmap(core.reset)(keys)
 
-        def step(state, keys, actions):
+        def step(state, actions):
             s = jax.vmap(core.step)(state, actions)
             terminated = s.done > 0
             truncated = s.info["t"] >= episode_steps
-            ended = terminated | truncated
-            fresh = jax.vmap(core.reset)(keys)
-            pick = lambda new, old: jnp.where(ended.reshape((-1,) + (1,) * (old.ndim - 1)), new, old)
-            nxt = jax.tree.map(pick, fresh, s)
-            info = dict(s.metrics, final_obs=s.obs, _final_obs=ended)
+            info = dict(s.metrics, final_obs=s.obs, _final_obs=terminated | truncated)
             if "qp_status" in s.info:
                 info["qp_status"] = s.info["qp_status"]
-            return nxt, nxt.obs, s.reward, terminated, truncated, info
+            return s, s.reward, terminated, truncated, info
 
+        def merge(ended, fresh, s):
+            pick = lambda new, old: jnp.where(ended.reshape((-1,) + (1,) * (old.ndim - 1)), new, old)
+            return jax.tree.map(pick, fresh, s)
+
+        # the step does not trace the reset: the reset, compiled at reset(), runs
+        # only on the steps where an episode ended (same-step autoreset)
         self._reset_fn = jax.jit(reset)
         self._step_fn = jax.jit(step)
+        self._merge_fn = jax.jit(merge)
         self.state = None
         self._rng = None
 
@@ -175,10 +182,12 @@ class GymVectorEnv(gymnasium.vector.VectorEnv):
         if actions.shape != self.action_space.shape:
             raise ShapeError(f"actions have shape {actions.shape}; expected {self.action_space.shape}")
         self._rng, k = jax.random.split(self._rng)
-        self.state, obs, reward, terminated, truncated, info = self._step_fn(
-            self.state, self._place(jax.random.split(k, self.num_envs)), self._place(actions)
-        )
-        return obs, reward, terminated, truncated, info
+        s, reward, terminated, truncated, info = self._step_fn(self.state, self._place(actions))
+        ended = info["_final_obs"]
+        if bool(jnp.any(ended)):
+            s = self._merge_fn(ended, self._reset_fn(self._place(jax.random.split(k, self.num_envs))), s)
+        self.state = s
+        return s.obs, reward, terminated, truncated, info
 
 
 class TaskSpaceAction(gymnasium.ActionWrapper):
