@@ -37,17 +37,20 @@ B = 1024
 STACKS = [(6, 7), (12, 7), (13, 7), (20, 7), (27, 7)]
 
 
-def _equations(jaxpr) -> int:
-    """Equations of ``jaxpr`` and of every jaxpr nested in its equations' params."""
-    count = 0
+def _all_equations(jaxpr):
+    """Every equation of ``jaxpr`` and of every jaxpr nested in its equations' params."""
     for eqn in jaxpr.eqns:
-        count += 1
+        yield eqn
         for p in eqn.params.values():
             for q in p if isinstance(p, (tuple, list)) else (p,):
                 inner = getattr(q, "jaxpr", q)
                 if hasattr(inner, "eqns"):
-                    count += _equations(inner)
-    return count
+                    yield from _all_equations(inner)
+
+
+def _equations(jaxpr) -> int:
+    """Equations of ``jaxpr``, nested ones included."""
+    return sum(1 for _ in _all_equations(jaxpr))
 
 
 def _source(eqn) -> str:
@@ -60,17 +63,12 @@ def _source(eqn) -> str:
     return "elsewhere (jax's own functions, mjx)"
 
 
-def equations_by_source(jaxpr, counts: dict | None = None) -> dict:
+def equations_by_source(jaxpr) -> dict:
     """Equations of ``jaxpr`` (nested ones included) per source module of :func:`_source`."""
-    counts = {} if counts is None else counts
-    for eqn in jaxpr.eqns:
+    counts: dict = {}
+    for eqn in _all_equations(jaxpr):
         key = _source(eqn)
         counts[key] = counts.get(key, 0) + 1
-        for p in eqn.params.values():
-            for q in p if isinstance(p, (tuple, list)) else (p,):
-                inner = getattr(q, "jaxpr", q)
-                if hasattr(inner, "eqns"):
-                    equations_by_source(inner, counts)
     return counts
 
 
