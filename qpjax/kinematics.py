@@ -16,10 +16,12 @@ controlled joints, everything the tasks and constraints need:
   centrifugal) of the controlled joints;
 * ``q (nc,)``, ``qdot (nc,)`` of the controlled joints.
 
-A controller without dynamics whose frames hang on hinge and slide joints only
-(arms as they come) takes :func:`chain_kinematics` instead: the same poses and
-Jacobians along the frames' chains, in a small fraction of the operations
-(``docs/performance.md``).
+A tree of hinge and slide joints (arms as they come) takes
+:func:`chain_kinematics` instead: the same poses and Jacobians along the
+frames' chains, and the same ``M`` and ``bias`` by composite-rigid-body
+inertias and a recursive Newton–Euler pass over the bodies the controlled
+joints move, in a small fraction of the operations (``docs/performance.md``).
+Trees with free or ball joints on those bodies take MJX's stages.
 """
 
 import copy
@@ -239,10 +241,11 @@ def compute(
     need_dynamics: bool = True,
 ) -> Kinematics:
     """See the module docstring. ``frames``, ``dofs``, ``qpos_idx`` are static.
-    Without dynamics, frames whose chains hold hinge and slide joints only take
-    :func:`chain_kinematics` (the frames asked for, nothing else of the model)."""
-    if not need_dynamics and chains_are_hinges_and_slides(m, frames):
-        return chain_kinematics(m, d, frames, dofs, qpos_idx)
+    Trees whose bodies in question hold hinge and slide joints only (the
+    frames' chains and, with dynamics, :func:`dynamics_bodies`) take
+    :func:`chain_kinematics`: those bodies, nothing else of the model."""
+    if chains_are_hinges_and_slides(m, frames, dofs if need_dynamics else None):
+        return chain_kinematics(m, d, frames, dofs, qpos_idx, need_dynamics)
     d = _stages(m, d) if need_dynamics else mjx.com_pos(m, mjx.kinematics(m, d))
     dofs = np.asarray(dofs)
     pos, rot, jac = [], [], []
@@ -274,30 +277,61 @@ def compute(
     return jax.tree.map(lambda a: a.astype(d.qpos.dtype), kin)
 
 
-def _chain(m: mjx.Model | mujoco.MjModel, frames: tuple[Frame, ...]) -> list[int]:
-    """The bodies from the world to every frame's body, in tree order (a body's
-    id is above its parent's)."""
+def _ancestors(m: mjx.Model | mujoco.MjModel, bodies) -> list[int]:
+    """The given bodies and their ancestors, the world left out, in tree order
+    (a body's id is above its parent's)."""
     parent = np.asarray(m.body_parentid)
-    bodies = set()
-    for f in frames:
-        b = int(f.body)
+    out = set()
+    for b in bodies:
+        b = int(b)
         while b != 0:
-            bodies.add(b)
+            out.add(b)
             b = int(parent[b])
-    return sorted(bodies)
+    return sorted(out)
 
 
-def chains_are_hinges_and_slides(m: mjx.Model | mujoco.MjModel, frames: tuple[Frame, ...]) -> bool:
-    """Whether every body on the frames' chains is moved by hinge and slide
-    joints only (no free or ball joint, no mocap body): what
-    :func:`chain_kinematics` computes."""
+def _chain(m: mjx.Model | mujoco.MjModel, frames: tuple[Frame, ...]) -> list[int]:
+    """The bodies from the world to every frame's body, in tree order."""
+    return _ancestors(m, [f.body for f in frames])
+
+
+def dynamics_bodies(m: mjx.Model | mujoco.MjModel, dofs: tuple[int, ...]) -> list[int]:
+    """The bodies whose motion and inertia enter the controlled block of the
+    inertia matrix and the bias force of ``dofs``: every body moved by one of
+    ``dofs`` (the subtrees of their bodies) and the chains above them, in tree
+    order. Static."""
+    parent, dof_body = np.asarray(m.body_parentid), np.asarray(m.dof_bodyid)
+    roots = {int(dof_body[i]) for i in dofs}
+    moved = []
+    for b in range(1, int(m.nbody)):
+        a = b
+        while a != 0 and a not in roots:
+            a = int(parent[a])
+        if a != 0:
+            moved.append(b)
+    return _ancestors(m, moved)
+
+
+def _hinges_and_slides(m: mjx.Model | mujoco.MjModel, bodies) -> bool:
     jnt_type, jnt_body = np.asarray(m.jnt_type), np.asarray(m.jnt_bodyid)
     mocap = np.asarray(m.body_mocapid)
     allowed = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
-    for b in _chain(m, frames):
+    for b in bodies:
         if mocap[b] >= 0 or any(int(t) not in allowed for t in jnt_type[jnt_body == b]):
             return False
     return True
+
+
+def chains_are_hinges_and_slides(
+    m: mjx.Model | mujoco.MjModel, frames: tuple[Frame, ...], dofs: tuple[int, ...] | None = None
+) -> bool:
+    """Whether every body on the frames' chains (and, given ``dofs``, every body
+    of :func:`dynamics_bodies`) is moved by hinge and slide joints only (no free
+    or ball joint, no mocap body): what :func:`chain_kinematics` computes."""
+    bodies = set(_chain(m, frames))
+    if dofs is not None:
+        bodies |= set(dynamics_bodies(m, dofs))
+    return _hinges_and_slides(m, sorted(bodies))
 
 
 def quaternion_matrix(q: np.ndarray) -> np.ndarray:
@@ -315,21 +349,17 @@ def _axis_rotation(axis: np.ndarray, angle: jax.Array) -> jax.Array:
     return jnp.eye(3, dtype=angle.dtype) + jnp.sin(angle) * K + (1.0 - jnp.cos(angle)) * (K @ K)
 
 
-def chain_kinematics(
-    m: mjx.Model | mujoco.MjModel,
-    d: mjx.Data,
-    frames: tuple[Frame, ...],
-    dofs: tuple[int, ...],
-    qpos_idx: tuple[int, ...],
-) -> Kinematics:
-    """Frame poses and Jacobians of a hinge-and-slide tree, computed along the
-    frames' chains only, as ``mj_kinematics`` and ``mj_jac`` define them: a body
-    at ``x_p + R_p b``, ``R_p R(b_quat)`` from its parent; each of its joints,
-    in order, with world axis ``a = R a_j`` and anchor ``c = x + R p_j`` taken
-    before it acts, turns the body about ``c`` by ``q − q0`` (hinge) or moves it
-    along ``a`` by ``q − q0`` (slide); a frame at point ``p`` has the column
-    ``[a × (p − c); a]`` (hinge) or ``[a; 0]`` (slide) for each joint on its
-    chain, zero for the others. ``M`` and ``bias`` are zeros (no dynamics)."""
+class _Joint(NamedTuple):
+    dof: int  # model dof
+    hinge: bool
+    axis: jax.Array  # (3,) world
+    anchor: jax.Array  # (3,) world, before the joint acts
+
+
+def _chain_poses(m, d: mjx.Data, bodies: list[int]):
+    """World poses of ``bodies`` (tree order, every ancestor included) and
+    their joints' world axes and anchors, as ``mj_kinematics`` defines them
+    (:func:`chain_kinematics`)."""
     dtype = d.qpos.dtype
     const = lambda a: jnp.asarray(np.asarray(a, np.float64), dtype)
     qpos, qpos0 = d.qpos, np.asarray(m.qpos0)
@@ -338,16 +368,15 @@ def chain_kinematics(
     jnt_type, jnt_axis, jnt_pos = np.asarray(m.jnt_type), np.asarray(m.jnt_axis), np.asarray(m.jnt_pos)
     jnt_qpos, jnt_dof = np.asarray(m.jnt_qposadr), np.asarray(m.jnt_dofadr)
     parent = np.asarray(m.body_parentid)
-    column = {int(v): i for i, v in enumerate(dofs)}  # model dof -> controlled column
     hinge = int(mujoco.mjtJoint.mjJNT_HINGE)
     xpos = {0: jnp.zeros(3, dtype)}
     xrot = {0: jnp.eye(3, dtype=dtype)}
-    axes = {}  # body -> [(column, kind, world axis, anchor)] of its own joints
-    for b in _chain(m, frames):
+    joints = {}  # body -> its joints, in order
+    for b in bodies:
         p = int(parent[b])
         x = xpos[p] + xrot[p] @ const(body_pos[b])
         R = xrot[p] @ const(quaternion_matrix(body_quat[b]))
-        axes[b] = []
+        joints[b] = []
         for j in range(int(jnt_adr[b]), int(jnt_adr[b]) + int(jnt_num[b])):
             a = R @ const(jnt_axis[j])
             c = x + R @ const(jnt_pos[j])
@@ -357,13 +386,141 @@ def chain_kinematics(
                 x = c - R @ const(jnt_pos[j])
             else:
                 x = x + a * dq
-            if int(jnt_dof[j]) in column:
-                axes[b].append((column[int(jnt_dof[j])], int(jnt_type[j]) == hinge, a, c))
+            joints[b].append(_Joint(int(jnt_dof[j]), int(jnt_type[j]) == hinge, a, c))
         xpos[b], xrot[b] = x, R
+    return xpos, xrot, joints
+
+
+def _motion_axis(jnt: _Joint) -> jax.Array:
+    """``(6,)`` the joint's unit motion ``[ω; v_O]`` in world coordinates at the
+    world origin: ``[a; c × a]`` (hinge), ``[0; a]`` (slide)."""
+    if jnt.hinge:
+        return jnp.concatenate([jnt.axis, jnp.cross(jnt.anchor, jnt.axis)])
+    return jnp.concatenate([jnp.zeros_like(jnt.axis), jnt.axis])
+
+
+def _cross_motion(V: jax.Array, s: jax.Array) -> jax.Array:
+    """``V ×ₘ s`` of spatial motions ``[ω; v]``: ``[ω × s_ω; ω × s_v + v × s_ω]``."""
+    w, v = V[:3], V[3:]
+    return jnp.concatenate([jnp.cross(w, s[:3]), jnp.cross(w, s[3:]) + jnp.cross(v, s[:3])])
+
+
+def _cross_force(V: jax.Array, f: jax.Array) -> jax.Array:
+    """``V ×_f f`` of a spatial motion and a force ``[n; F]``: ``[ω × n + v × F; ω × F]``."""
+    w, v = V[:3], V[3:]
+    return jnp.concatenate([jnp.cross(w, f[:3]) + jnp.cross(v, f[3:]), jnp.cross(w, f[3:])])
+
+
+def _spatial_inertia(mass, com: jax.Array, inertia: jax.Array) -> jax.Array:
+    """``(6, 6)`` a body's inertia about the world origin, mapping ``[ω; v_O]`` to
+    ``[n_O; F]``: ``[[I_c + m [c]×[c]×ᵀ, m [c]×], [m [c]×ᵀ, m 1]]`` with ``c`` the
+    COM and ``I_c`` the world-aligned inertia about it."""
+    z = jnp.zeros((), com.dtype)
+    C = jnp.stack([jnp.stack([z, -com[2], com[1]]), jnp.stack([com[2], z, -com[0]]), jnp.stack([-com[1], com[0], z])])
+    top = jnp.concatenate([inertia + mass * (C @ C.T), mass * C], axis=1)
+    bottom = jnp.concatenate([mass * C.T, mass * jnp.eye(3, dtype=com.dtype)], axis=1)
+    return jnp.concatenate([top, bottom], axis=0)
+
+
+def _chain_dynamics(m, d: mjx.Data, dofs: tuple[int, ...], xpos, xrot, joints) -> tuple[jax.Array, jax.Array]:
+    """``M (nc, nc)`` and ``bias (nc,)`` of the controlled ``dofs`` from the poses of
+    :func:`_chain_poses` over :func:`dynamics_bodies` (see :func:`chain_kinematics`)."""
+    dtype = d.qpos.dtype
+    const = lambda a: jnp.asarray(np.asarray(a, np.float64), dtype)
+    parent = np.asarray(m.body_parentid)
+    bodies = [b for b in joints]  # tree order
+    gravity = np.zeros(3) if int(m.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_GRAVITY) else m.opt.gravity
+    # forward: velocity V and velocity-product acceleration A (gravity as the base's −g)
+    V = {0: jnp.zeros(6, dtype)}
+    A = {0: const(np.concatenate([np.zeros(3), -np.asarray(gravity, np.float64)]))}
+    axis, inertia, force = {}, {}, {}
+    for b in bodies:
+        Vb, Ab = V[int(parent[b])], A[int(parent[b])]
+        for jnt in joints[b]:
+            s = _motion_axis(jnt)
+            qd = d.qvel[jnt.dof]
+            Ab = Ab + _cross_motion(Vb, s) * qd
+            Vb = Vb + s * qd
+            axis[jnt.dof] = (b, s)
+        V[b], A[b] = Vb, Ab
+        com = xpos[b] + xrot[b] @ const(np.asarray(m.body_ipos)[b])
+        Ri = xrot[b] @ const(quaternion_matrix(np.asarray(m.body_iquat)[b]))
+        Ic = (Ri * const(np.asarray(m.body_inertia)[b])[None, :]) @ Ri.T
+        inertia[b] = _spatial_inertia(const(np.asarray(m.body_mass)[b]), com, Ic)
+        force[b] = inertia[b] @ Ab + _cross_force(Vb, inertia[b] @ Vb)
+    # backward: composite inertias and subtree forces
+    for b in reversed(bodies):
+        p = int(parent[b])
+        if p in inertia:
+            inertia[p] = inertia[p] + inertia[b]
+            force[p] = force[p] + force[b]
+    nc = len(dofs)
+    if nc == 0:
+        return jnp.zeros((0, 0), dtype), jnp.zeros((0,), dtype)
+    S = jnp.stack([axis[i][1] for i in dofs])  # (nc, 6)
+    bias = jnp.stack([axis[i][1] @ force[axis[i][0]] for i in dofs])
+    F = jnp.stack([inertia[axis[i][0]] @ axis[i][1] for i in dofs])  # (nc, 6): Ic_b(i) s_i
+    # M_ij = s_j · Ic_b(i) s_i where b(j) is b(i) or above it (one chain); 0 off the chain
+    above = np.zeros((nc, nc))
+    same = np.zeros((nc, nc))
+    for r, i in enumerate(dofs):
+        chain = set(_ancestors(m, [axis[i][0]]))
+        for c, j in enumerate(dofs):
+            if axis[j][0] == axis[i][0]:
+                same[r, c] = 1.0
+            elif axis[j][0] in chain:
+                above[r, c] = 1.0
+    P = F @ S.T  # (nc, nc): P_ij = s_j · Ic_b(i) s_i
+    lower = P * const(above)
+    M = lower + lower.T + P * const(same)
+    M = M + jnp.diag(const(np.asarray(m.dof_armature)[list(dofs)]))
+    return M, bias
+
+
+def chain_kinematics(
+    m: mjx.Model | mujoco.MjModel,
+    d: mjx.Data,
+    frames: tuple[Frame, ...],
+    dofs: tuple[int, ...],
+    qpos_idx: tuple[int, ...],
+    need_dynamics: bool = False,
+) -> Kinematics:
+    """Frame poses and Jacobians (and, with ``need_dynamics``, the inertia
+    matrix and bias force) of a hinge-and-slide tree, computed along the
+    bodies that enter them only.
+
+    Poses as ``mj_kinematics`` defines them: a body at ``x_p + R_p b``,
+    ``R_p R(b_quat)`` from its parent; each of its joints, in order, with world
+    axis ``a = R a_j`` and anchor ``c = x + R p_j`` taken before it acts, turns
+    the body about ``c`` by ``q − q0`` (hinge) or moves it along ``a`` by
+    ``q − q0`` (slide). A frame at point ``p`` has the Jacobian column
+    ``[a × (p − c); a]`` (hinge) or ``[a; 0]`` (slide) for each joint on its
+    chain, zero for the others (``mj_jac``).
+
+    Dynamics over :func:`dynamics_bodies`, in spatial vectors ``[ω; v_O]`` at the
+    world origin: joint motion axes ``s = [a; c × a]`` (hinge), ``[0; a]``
+    (slide); body velocities ``V_b = V_p + Σ s q̇``; velocity-product
+    accelerations ``A_b = A_p + Σ (V ×ₘ s) q̇`` (``V`` taken before each joint),
+    ``A_world = [0; −g]``; body forces ``f_b = I_b A_b + V_b ×_f I_b V_b``
+    summed over subtrees; ``bias_i = s_iᵀ f_b(i)`` (``qfrc_bias``: gravity,
+    Coriolis, centrifugal) and ``M_ij = s_jᵀ I^c_b(i) s_i`` for ``j`` on the
+    chain of ``i`` (composite-rigid-body inertia ``I^c``), armature added on the
+    diagonal (``mj_fullM``). Without ``need_dynamics``, ``M`` and ``bias`` are
+    zeros."""
+    dtype = d.qpos.dtype
+    bodies = set(_chain(m, frames))
+    if need_dynamics:
+        bodies |= set(dynamics_bodies(m, dofs))
+    xpos, xrot, joints = _chain_poses(m, d, sorted(bodies))
+    const = lambda a: jnp.asarray(np.asarray(a, np.float64), dtype)
+    parent = np.asarray(m.body_parentid)
+    column = {int(v): i for i, v in enumerate(dofs)}  # model dof -> controlled column
     nc = len(dofs)
     pos, rot, jac = [], [], []
     for f in frames:
-        if f.kind == "site":
+        if f.kind == "world":
+            p, R = jnp.zeros(3, dtype), jnp.eye(3, dtype=dtype)
+        elif f.kind == "site":
             p = xpos[f.body] + xrot[f.body] @ const(np.asarray(m.site_pos)[f.id])
             R = xrot[f.body] @ const(quaternion_matrix(np.asarray(m.site_quat)[f.id]))
         else:
@@ -371,22 +528,29 @@ def chain_kinematics(
         cols = [jnp.zeros(6, dtype)] * nc
         b = int(f.body)
         while b != 0:
-            for i, is_hinge, a, c in axes[b]:
-                cols[i] = (
-                    jnp.concatenate([jnp.cross(a, p - c), a]) if is_hinge else jnp.concatenate([a, jnp.zeros(3, dtype)])
-                )
+            for jnt in joints[b]:
+                if jnt.dof in column:
+                    cols[column[jnt.dof]] = (
+                        jnp.concatenate([jnp.cross(jnt.axis, p - jnt.anchor), jnt.axis])
+                        if jnt.hinge
+                        else jnp.concatenate([jnt.axis, jnp.zeros(3, dtype)])
+                    )
             b = int(parent[b])
         pos.append(p)
         rot.append(R)
         jac.append(jnp.stack(cols, axis=1) if nc else jnp.zeros((6, 0), dtype))
+    if need_dynamics:
+        M, bias = _chain_dynamics(m, d, dofs, xpos, xrot, joints)
+    else:
+        M, bias = jnp.zeros((nc, nc), dtype), jnp.zeros((nc,), dtype)
     stack = lambda xs, shape: jnp.stack(xs) if xs else jnp.zeros((0,) + shape, dtype)
     return Kinematics(
         stack(pos, (3,)),
         stack(rot, (3, 3)),
         stack(jac, (6, nc)),
-        jnp.zeros((nc, nc), dtype),
-        jnp.zeros((nc,), dtype),
-        qpos[np.asarray(qpos_idx)],
+        M,
+        bias,
+        d.qpos[np.asarray(qpos_idx)],
         d.qvel[np.asarray(dofs)],
     )
 

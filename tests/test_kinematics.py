@@ -240,3 +240,83 @@ def test_a_free_or_ball_joint_takes_mjx_kinematics():
     assert not kinematics.chains_are_hinges_and_slides(m, (kinematics.frame(m, "left"),))
     arm = qpjax.models.arm3()
     assert kinematics.chains_are_hinges_and_slides(arm, (kinematics.frame(arm, "tip"),))
+
+
+TREE = """
+<mujoco>
+  <option gravity="0.3 -1 -9"/>
+  <worldbody>
+    <body name="ball" pos="1 1 1"><freejoint/><geom type="sphere" size=".1"/></body>
+    <body name="base" pos="0.1 -0.2 0.3" quat="0.9 0.1 0.3 -0.2">
+      <joint name="z" axis="0 0 1"/>
+      <geom type="box" size=".1 .1 .1" mass="2"/>
+      <body name="l1" pos=".2 0 .1" euler="10 20 30">
+        <joint name="a" axis="0 1 0" pos="0.05 0 0.02" armature="0.1"/>
+        <joint name="b" type="slide" axis="1 1 0" ref="0.2" armature="0.02"/>
+        <geom type="capsule" fromto="0 0 0 .3 0 0" size=".03"/>
+        <body name="l2" pos=".3 0 0">
+          <joint name="d" axis="0 0 1" ref="0.4"/>
+          <geom type="box" size=".1 .05 .02" pos=".1 0 0" euler="10 0 20"/>
+          <site name="tip" pos=".2 0 .01"/>
+        </body>
+        <body name="l3" pos=".3 0 0">
+          <joint name="e" axis="1 0 0"/>
+          <geom type="ellipsoid" size=".1 .05 .02" pos=".1 .1 0" euler="10 40 20"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+@pytest.mark.parametrize(
+    "xml, frame_names",
+    [
+        (None, ("tcp",)),
+        (CHAINS, ("tip",)),
+        (TREE, ("tip",)),
+        (BRANCHED, ("left",)),
+    ],
+    ids=["panda", "multi-joint-bodies", "branches-and-a-free-body", "free-base"],
+)
+def test_dynamics_match_mujoco_c(xml, frame_names):
+    """The controlled block of the inertia matrix and the bias force that
+    :func:`qpjax.kinematics.compute` returns with dynamics, against C's
+    ``mj_fullM`` and ``qfrc_bias`` on random configurations and velocities:
+    over all hinge and slide joints and over a subset (bodies the subset does
+    not move left out, the others' velocities still entering the bias),
+    through :func:`chain_kinematics` for hinge-and-slide trees (multi-joint
+    bodies, ``ref`` offsets, armature, a tilted gravity, branches, a free body
+    elsewhere in the scene) and through MJX's stages for a free base; in
+    float64 and in float32."""
+    m = qpjax.models.panda() if xml is None else mujoco.MjModel.from_xml_string(xml)
+    frames = tuple(kinematics.frame(m, f) for f in frame_names)
+    mm = kinematics.put_model(kinematics.controller_model(m))
+    rng = np.random.default_rng(7)
+    joints = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt) if m.jnt_type[j] >= 2]
+    for subset in (joints, joints[1::2]):
+        dofs, qpos_idx = kinematics.joint_dofs(m, subset)
+        chain = kinematics.chains_are_hinges_and_slides(m, frames, tuple(dofs))
+        assert chain == (xml is not BRANCHED)
+        fn = jax.jit(
+            lambda q, v: kinematics.compute(
+                mm, mjx.make_data(mm).replace(qpos=q, qvel=v), frames, tuple(dofs), tuple(qpos_idx), True
+            )
+        )
+        for _ in range(3):
+            qpos = m.qpos0 + rng.uniform(-1.5, 1.5, size=m.nq)
+            free = np.asarray(m.jnt_qposadr)[np.asarray(m.jnt_type) == mujoco.mjtJoint.mjJNT_FREE]
+            for a in free:
+                qpos[a + 3 : a + 7] /= np.linalg.norm(qpos[a + 3 : a + 7])
+            qvel = 2.0 * rng.normal(size=m.nv)
+            ref, M, bias = _c_reference(m, qpos, qvel, frames)
+            kin = fn(qpos, qvel)
+            np.testing.assert_allclose(kin.M, M[np.ix_(dofs, dofs)], atol=1e-10)
+            np.testing.assert_allclose(kin.bias, bias[dofs], atol=1e-10)
+            np.testing.assert_allclose(kin.jac[0], ref[0][2][:, dofs], atol=1e-10)
+            kin32 = fn(qpos.astype(np.float32), qvel.astype(np.float32))
+            assert kin32.M.dtype == kin32.bias.dtype == np.float32
+            scale = 1.0 + np.abs(bias).max()
+            np.testing.assert_allclose(kin32.M, M[np.ix_(dofs, dofs)], atol=2e-5 * (1.0 + np.abs(M).max()))
+            np.testing.assert_allclose(kin32.bias, bias[dofs], atol=2e-5 * scale)
