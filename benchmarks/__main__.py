@@ -36,6 +36,11 @@ SUITES = {
     "mink-warp": ("benchmarks.mink_warp_peer", "mink_warp", "mink-warp's constrained solver beside qpjax (GPU)"),
     "compile": ("benchmarks.compile_times", "compile_times", "trace and XLA compile time of the Panda controllers"),
     "profile": ("benchmarks.profile_device", "profile", "kernel profile of a batched controller solve"),
+    "env-step": (
+        "benchmarks.env_step",
+        "env_step",
+        "one batched env step of each registered core, raw actions beside the QP layer: compile and run",
+    ),
     "freezing": (
         "benchmarks.freezing_methods",
         "freezing_methods",

@@ -48,7 +48,7 @@ def _all_equations(jaxpr):
                     yield from _all_equations(inner)
 
 
-def _equations(jaxpr) -> int:
+def count_equations(jaxpr) -> int:
     """Equations of ``jaxpr``, nested ones included."""
     return sum(1 for _ in _all_equations(jaxpr))
 
@@ -87,7 +87,7 @@ def lower_and_compile(fn, *args, breakdown: bool = False) -> dict:
         "lower_s": t2 - t1,
         "compile_s": t3 - t2,
         "total_s": t3 - t0,
-        "equations": _equations(traced.jaxpr.jaxpr),
+        "equations": count_equations(traced.jaxpr.jaxpr),
     }
     if breakdown:
         row["by_source"] = dict(sorted(equations_by_source(traced.jaxpr.jaxpr).items(), key=lambda kv: -kv[1]))

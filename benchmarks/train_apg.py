@@ -33,6 +33,12 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--horizon", type=int, default=20, help="control steps per gradient window")
     ap.add_argument("--num-envs", type=int, default=64)
     ap.add_argument("--learning-rate", type=float, default=None, help="(the actor's; default: the trainer's)")
+    ap.add_argument(
+        "--learning-rate-decay",
+        choices=["constant", "linear"],
+        default="constant",
+        help="SHAC: both learning rates constant, or falling linearly to zero over the iterations",
+    )
     ap.add_argument("--num-evals", type=int, default=11)
     ap.add_argument("--episode-seconds", type=float, default=None, help="default: the variant's small config")
     ap.add_argument("--tag", default="", help="appended to the run label (a setting under study)")
@@ -76,7 +82,7 @@ def main(argv=None) -> int:
             record = apg.train(env_name, seed, **common, **lr)
         else:
             lr = {} if args.learning_rate is None else {"actor_learning_rate": args.learning_rate}
-            record = shac.train(env_name, seed, **common, **lr)
+            record = shac.train(env_name, seed, **common, **lr, learning_rate_decay=args.learning_rate_decay)
         records.append(read_off(record))
         write()
     print_summary(records)

@@ -39,6 +39,7 @@ import optax
 from qpjax import envs
 from qpjax.envs.apg import episode_ended, evaluator, init_policy, mlp, policy, restarter, run_training
 from qpjax.envs.common import violation_metrics
+from qpjax.errors import ConfigurationError
 
 
 def init_normalizer(size: int, dtype=jnp.float32) -> dict:
@@ -178,6 +179,29 @@ def make_functions(
     return batch_reset, iteration, evaluate
 
 
+def optimizers(
+    actor_learning_rate: float,
+    critic_learning_rate: float,
+    iterations: int,
+    critic_steps: int,
+    max_grad_norm: float,
+    learning_rate_decay: str = "constant",
+):
+    """``(actor, critic)`` optax optimizers: Adam (β 0.7, 0.95), the actor's
+    gradient clipped to ``max_grad_norm`` first. ``learning_rate_decay``
+    ``"constant"``, or ``"linear"``: each rate falls linearly from its value to
+    zero over the ``iterations`` (the critic takes ``critic_steps`` steps an
+    iteration), as in Xu et al."""
+    if learning_rate_decay not in ("constant", "linear"):
+        raise ConfigurationError(f"learning_rate_decay must be 'constant' or 'linear', got {learning_rate_decay!r}")
+    rate = lambda lr, steps: lr if learning_rate_decay == "constant" else optax.linear_schedule(lr, 0.0, steps)
+    actor = optax.chain(
+        optax.clip_by_global_norm(max_grad_norm), optax.adam(rate(actor_learning_rate, iterations), b1=0.7, b2=0.95)
+    )
+    critic = optax.adam(rate(critic_learning_rate, iterations * critic_steps), b1=0.7, b2=0.95)
+    return actor, critic
+
+
 def train(
     env_name: str,
     seed: int = 0,
@@ -194,6 +218,7 @@ def train(
     target_alpha: float = 0.2,
     hidden: tuple[int, ...] = (64, 64),
     max_grad_norm: float = 1.0,
+    learning_rate_decay: str = "constant",
     num_eval_envs: int = 64,
     num_evals: int = 11,
     progress: bool = True,
@@ -204,7 +229,7 @@ def train(
 
     ``num_evals`` evaluations, evenly spaced over the ``iterations`` (the first
     before any update, the last after the last); ``on_eval`` is called after every
-    one with the record so far.
+    one with the record so far. ``learning_rate_decay``: :func:`optimizers`.
 
     Returns:
         A record like :func:`qpjax.envs.apg.train`'s (``trainer`` ``"shac"``, the
@@ -216,10 +241,14 @@ def train(
     obs_size = env.observation_size
     actor = init_policy(k_actor, (obs_size, *hidden, env.action_size))
     critic = init_policy(k_critic, (obs_size, *hidden, 1), last_scale=1.0)
-    actor_optimizer = optax.chain(
-        optax.clip_by_global_norm(max_grad_norm), optax.adam(actor_learning_rate, b1=0.7, b2=0.95)
+    actor_optimizer, critic_optimizer = optimizers(
+        actor_learning_rate,
+        critic_learning_rate,
+        iterations,
+        critic_iterations * critic_minibatches,
+        max_grad_norm,
+        learning_rate_decay,
     )
-    critic_optimizer = optax.adam(critic_learning_rate, b1=0.7, b2=0.95)
     reset, iteration, evaluate = make_functions(
         env,
         horizon,
@@ -255,6 +284,7 @@ def train(
         "target_alpha": target_alpha,
         "hidden": list(hidden),
         "max_grad_norm": max_grad_norm,
+        "learning_rate_decay": learning_rate_decay,
     }
     return run_training(
         trainer="shac",

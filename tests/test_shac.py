@@ -56,3 +56,31 @@ def test_normalizer_keeps_the_mean_and_variance_of_every_batch():
     x = jnp.asarray(every[:3])
     ref = np.clip((every[:3] - every.mean(0)) / every.std(0), -10, 10)
     np.testing.assert_allclose(np.asarray(shac.normalize(stats, x)), ref, rtol=1e-10)
+
+
+def test_linear_decay_takes_each_rate_to_zero_over_the_iterations():
+    """Adam's step on a constant gradient is the learning rate (bias-corrected
+    moments give ``m̂ / √v̂ = sign g``): with ``"linear"`` the actor's ``k``-th
+    step is ``lr (1 − k / iterations)`` and the critic's falls over
+    ``iterations × critic_steps`` steps; with ``"constant"`` it stays ``lr``; an
+    unknown decay is refused by name."""
+    import optax
+    import pytest
+
+    from qpjax.errors import ConfigurationError
+
+    iterations, critic_steps, lr = 10, 3, 0.01
+    for decay in ("linear", "constant"):
+        actor, critic = shac.optimizers(
+            lr, 2 * lr, iterations, critic_steps, max_grad_norm=1.0, learning_rate_decay=decay
+        )
+        for opt, rate, n in ((actor, lr, iterations), (critic, 2 * lr, iterations * critic_steps)):
+            x = jnp.zeros(2)
+            state = opt.init(x)
+            for k in range(n):
+                updates, state = opt.update(jnp.array([0.3, -0.4]), state, x)  # norm 0.5: not clipped
+                expected = rate * (1.0 - k / n) if decay == "linear" else rate
+                np.testing.assert_allclose(np.asarray(updates), [-expected, expected], rtol=1e-4, atol=1e-9)
+                x = optax.apply_updates(x, updates)
+    with pytest.raises(ConfigurationError, match="learning_rate_decay must be 'constant' or 'linear'"):
+        shac.optimizers(lr, lr, iterations, critic_steps, 1.0, "cosine")

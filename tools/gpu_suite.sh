@@ -8,6 +8,7 @@
 #   tools/gpu_suite.sh bench      # hierarchy, peers (qpjax 1-3 levels, torque, AUV, MJX step, qpax)
 #   tools/gpu_suite.sh minkwarp   # mink-warp beside qpjax (needs warp-lang, mujoco-warp, mink-warp importable)
 #   tools/gpu_suite.sh ppo        # PPO, layer vs raw actions, arm and AUV (full config, time-limited)
+#   tools/gpu_suite.sh envs       # one batched env step, raw actions beside the QP layer (arm, PPO's batch 2048 and 16384)
 #   tools/gpu_suite.sh kernel     # the Pallas level kernel beside the XLA path (controllers, mjx.step, grad,
 #                                 # batches 1024 ... 262144), then both paths' kernel profiles at 16384
 #
@@ -53,6 +54,9 @@ case "$1" in
   minkwarp)
     run "${MINKWARP_LIMIT:-150}" python3 -m benchmarks mink-warp
     ;;
+  envs)
+    run "${ENVS_LIMIT:-400}" python3 -m benchmarks env-step --envs ArmReachTwist ArmReach --batches 2048 16384
+    ;;
   kernel)
     run "${KERNEL_LIMIT:-390}" python3 -m benchmarks kernel
     run "${PROFILE_LIMIT:-120}" python3 -m benchmarks profile --batch 16384 --levels 2L --backends ipm pallas
@@ -64,7 +68,7 @@ case "$1" in
         --seeds ${PPO_SEEDS:-0} ${PPO_TIMESTEPS:+--timesteps $PPO_TIMESTEPS}
     done
     ;;
-  *) echo "usage: $0 profile|bench|minkwarp|ppo|kernel" >&2; exit 2 ;;
+  *) echo "usage: $0 profile|bench|minkwarp|ppo|envs|kernel" >&2; exit 2 ;;
 esac
 tar czf "$out/results_$1.tgz" benchmarks/results/*gpu* 2>/dev/null
 ls -la "$out"
