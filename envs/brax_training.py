@@ -16,18 +16,23 @@ steps of the episode on which each hard limit was violated (the env's
 episodes' counts to the counter on the host as they end (one callback per
 episode end, inside the jitted training step).
 
-jax ≥ 0.11 removed ``jax.device_put_replicated``, which brax 0.14.2's PPO calls
-(seen on the GPU machine's jax 0.11.2). :func:`ensure_brax_compat` puts back the
-drop-in replacement from jax's pmap migration guide (a stacked copy per device,
-sharded over them) where it is missing. It is an explicit call, never made at
-import (importing this module changes nothing in jax):
-:func:`qpjax.envs.training.train` makes it right before it runs brax's PPO, and
-code that calls ``brax.training.agents.ppo.train`` itself on jax ≥ 0.11 makes it
-before that call.
+brax 0.14.2's PPO replicates its training state with
+``jax.device_put_replicated`` and pmaps its training epoch and evaluator over
+it. jax ≥ 0.11 removed that function (seen on the GPU machine's jax 0.11.2),
+and the one jax 0.9 has shards on a mesh axis named ``_device_put_replicated``,
+where the pmapped functions' outputs carry brax's axis ``i``: every one of
+them compiles twice, once for the replicated state and once for its own
+outputs (on the GPU, the Panda layer's training epoch compiles for minutes).
+:func:`replicated_on_pmap_axis` puts a replacement on brax's axis in place for
+the duration of a block (:func:`qpjax.envs.training.train` runs brax's PPO in
+one); :func:`ensure_brax_compat` installs it only where jax lacks the function,
+for code that calls ``brax.training.agents.ppo.train`` itself. Neither is done
+at import (importing this module changes nothing in jax).
 """
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 
 import jax
@@ -90,10 +95,20 @@ class ViolationCounter:
         return {"episodes": self.episodes, "steps": self.steps, **{k: dict(v) for k, v in self.counts.items()}}
 
 
+# the axis name of brax's pmapped training functions (brax.training.agents.ppo.train)
+PMAP_AXIS_NAME = "i"
+
+
 def _device_put_replicated(x, devices):
-    """``x`` stacked once per device along a new leading axis, sharded over ``devices``."""
-    mesh = jax.sharding.Mesh(np.array(devices), ("devices",))
-    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("devices"))
+    """``x`` stacked once per device along a new leading axis, sharded over
+    ``devices`` on a mesh whose axis is brax's pmap axis (:data:`PMAP_AXIS_NAME`):
+    the sharding a pmapped function's outputs carry, so that its first call (on
+    these arrays) and its later calls (on its own outputs) share one compiled
+    program. jax's own ``device_put_replicated`` names the axis
+    ``_device_put_replicated``, and every brax training function then compiles
+    twice."""
+    mesh = jax.sharding.Mesh(np.array(devices), (PMAP_AXIS_NAME,))
+    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec(PMAP_AXIS_NAME))
     return jax.tree.map(lambda a: jax.device_put(jnp.stack([jnp.asarray(a)] * len(devices)), sharding), x)
 
 
@@ -108,6 +123,25 @@ def ensure_brax_compat() -> None:
         present = False
     if not present:
         jax.device_put_replicated = _device_put_replicated
+
+
+@contextlib.contextmanager
+def replicated_on_pmap_axis():
+    """Within the block, ``jax.device_put_replicated`` is :func:`_device_put_replicated`
+    (brax's PPO replicates its training state with it, then pmaps over it); the
+    one jax had, or none, is put back after."""
+    missing = object()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        before = getattr(jax, "device_put_replicated", missing)
+    jax.device_put_replicated = _device_put_replicated
+    try:
+        yield
+    finally:
+        if before is missing:
+            del jax.device_put_replicated
+        else:
+            jax.device_put_replicated = before
 
 
 class AutoReset:

@@ -21,7 +21,7 @@ import jax
 from jax.experimental import multihost_utils
 
 from qpjax import envs
-from qpjax.envs.brax_training import ViolationCounter, ensure_brax_compat, wrap_for_brax_training
+from qpjax.envs.brax_training import ViolationCounter, replicated_on_pmap_axis, wrap_for_brax_training
 
 # PPO budgets: "tiny" for the test, "small" for a CPU (minutes), "full" for one GPU
 CONFIGS = {
@@ -194,17 +194,19 @@ def train(
         if on_eval is not None:
             on_eval(record(finished=False))
 
-    ensure_brax_compat()  # brax 0.14.2's PPO calls jax.device_put_replicated (gone in jax >= 0.11)
-    _, params, _ = ppo_train(
-        environment=env,
-        eval_env=_Alias(env),
-        episode_length=base.episode_steps,
-        wrap_env_fn=wrap,
-        seed=seed,
-        progress_fn=progress_fn,
-        **hyper,
-        **cfg,
-    )
+    # brax 0.14.2's PPO replicates its state by jax.device_put_replicated (gone in jax >= 0.11),
+    # then pmaps over it: on brax's pmap axis, each of its functions compiles once, not twice
+    with replicated_on_pmap_axis():
+        _, params, _ = ppo_train(
+            environment=env,
+            eval_env=_Alias(env),
+            episode_length=base.episode_steps,
+            wrap_env_fn=wrap,
+            seed=seed,
+            progress_fn=progress_fn,
+            **hyper,
+            **cfg,
+        )
     if bar is not None:
         bar.close()
     return (record(), params) if with_params else record()

@@ -122,6 +122,53 @@ def test_importing_the_brax_wrappers_patches_nothing(python_process):
     np.testing.assert_array_equal(np.asarray(stacked), np.stack([x] * len(jax.devices())))
 
 
+def test_brax_state_replicated_on_the_pmap_axis_compiles_each_function_once():
+    """brax's PPO replicates its training state, then calls pmapped functions on
+    it and on their own outputs. Inside ``replicated_on_pmap_axis`` the
+    replicated state carries the sharding of a pmapped function's outputs, so
+    three calls compile once (jax 0.9's own ``device_put_replicated``, on
+    another mesh axis, compiles twice); the same values; after the block jax's
+    function (or its absence) is back."""
+    import warnings
+
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from qpjax.envs.brax_training import replicated_on_pmap_axis
+
+    compiles = []
+
+    def listener(name, duration, **kwargs):
+        if name == "/jax/core/compile/backend_compile_duration":
+            compiles.append(name)
+
+    def calls(replicate):
+        f = jax.pmap(lambda t: jax.tree.map(lambda a: jnp.sin(a) * 2.0 + 1.0, t), axis_name="i")
+        x = replicate({"a": np.arange(3.0), "b": np.ones((2, 2))}, jax.local_devices())
+        del compiles[:]
+        y = f(x)
+        f(f(y))
+        return len(compiles), y
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # jax < 0.11's own, deprecated
+        before = getattr(jax, "device_put_replicated", None)
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        with replicated_on_pmap_axis():
+            n, y = calls(jax.device_put_replicated)
+        assert n == 1
+        np.testing.assert_allclose(np.asarray(y["a"][0]), np.sin(np.arange(3.0)) * 2.0 + 1.0)
+        assert getattr(jax, "device_put_replicated", None) is before
+        if before is not None:  # the trap it avoids
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                assert calls(before)[0] == 2
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+
+
 def test_env_state_is_envstate_and_state_is_its_deprecated_name():
     import qpjax.envs
     import qpjax.envs.state
