@@ -22,7 +22,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import qpjax
 from qpjax.solver import ipm, pallas_ipm, qp
+from qpjax.testing.textbook import textbook_hierarchy
 from tests.test_ipm import random_qps
 
 ITERATIONS = 20
@@ -242,7 +244,12 @@ def test_controller_with_the_kernel_gives_the_xla_commands(scenario):
     XLA path's statuses and per-level task errors, float32 1e-5. The Panda's optimum
     is unique (the posture level takes the redundancy): its joint velocities agree to
     1e-5. The ROV's 8 thrusters make a 6-D wrench and no level prices the rest, so its
-    optimum is unique only in the wrench ``B f`` it makes: that agrees to 1e-5."""
+    optimum is unique only in the wrench ``B f`` it makes: that agrees to 1e-5.
+
+    The two paths are float32 in different operation orders, so a problem whose
+    certificate sits at its threshold may be certified on one path and not on the
+    other (one ROV problem of 32 on some CPUs): at most one status may differ, and
+    there the path that calls it solved has the textbook level costs (float64)."""
     from qpjax.scenarios import panda_controller, panda_inputs, rov_controller, rov_inputs
 
     batch = 32
@@ -260,8 +267,18 @@ def test_controller_with_the_kernel_gives_the_xla_commands(scenario):
             out[backend] = jax.jit(jax.vmap(c.solve))(params, data)
             wrench[backend] = np.asarray(out[backend].joint_velocity)
     ref, got = out["ipm"], out["pallas"]
-    np.testing.assert_array_equal(np.asarray(got.status), np.asarray(ref.status))
+    same = np.asarray(got.status) == np.asarray(ref.status)
+    assert same.sum() >= batch - 1, (np.asarray(got.status), np.asarray(ref.status))
     assert np.mean(np.asarray(ref.status) == 0) >= 0.9
+    for i in np.flatnonzero(~same):
+        h = c.hierarchy(*jax.tree.map(lambda a: a[i], (params, data)))
+        levels, ineq, eq = jax.tree.map(lambda a: np.asarray(a, np.float64), (h.levels, h.inequalities, h.equalities))
+        costs = qpjax.level_costs(levels, textbook_hierarchy(levels, ineq, eq)[-1].x)
+        for cmd in (ref, got):
+            if int(cmd.status[i]) == qpjax.Status.SOLUTION_FOUND:
+                u = np.asarray(cmd.joint_force if scenario == "rov" else cmd.joint_velocity, np.float64)[i]
+                x = u / c.variables.scales[0] if c.variables.scales else u
+                np.testing.assert_allclose(qpjax.level_costs(levels, x), costs, rtol=1e-3, atol=1e-3)
     close = lambda a, b: np.all(np.abs(a - b) <= 1e-5 * np.maximum(1.0, np.abs(b)))
-    assert close(np.asarray(got.task_error), np.asarray(ref.task_error))
-    assert close(wrench["pallas"], wrench["ipm"]), np.max(np.abs(wrench["pallas"] - wrench["ipm"]))
+    assert close(np.asarray(got.task_error)[same], np.asarray(ref.task_error)[same])
+    assert close(wrench["pallas"][same], wrench["ipm"][same]), np.max(np.abs(wrench["pallas"] - wrench["ipm"])[same])
