@@ -50,8 +50,9 @@ from qpjax.solver.terms import Equality, Inequality
 # primal active-set steps from the interior point's answer: a level with held
 # rows may have to release some, one step each; a level without only corrects
 # the interior point's active set (float32, 1024 Panda states: at 2 steps one
-# 2-level state's level 0 and two 3-level states were left one step short)
-REFINE_ITERATIONS = 6
+# 2-level state's level 0 and two 3-level states were left one step short; with
+# far targets, at 6 held steps two 3-level orientation levels were)
+REFINE_ITERATIONS = 8
 REFINE_ITERATIONS_UNHELD = 3
 
 
