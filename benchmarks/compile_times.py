@@ -72,15 +72,15 @@ def equations_by_source(jaxpr) -> dict:
     return counts
 
 
-def lower_and_compile(fn, *args, breakdown: bool = False) -> dict:
-    """Seconds to trace, lower and compile a fresh ``jax.jit(fn)``; with
-    ``breakdown``, also to compile it at XLA backend optimisation level 0."""
+def timed_compile(fn, *args):
+    """``(row, traced, lowered, compiled)`` of a fresh ``jax.jit(fn)``: ``row`` the
+    seconds to trace, lower and compile it and its jaxpr's equation count."""
     t0 = time.perf_counter()
     traced = jax.jit(fn).trace(*args)
     t1 = time.perf_counter()
     lowered = traced.lower()
     t2 = time.perf_counter()
-    lowered.compile()
+    compiled = lowered.compile()
     t3 = time.perf_counter()
     row = {
         "trace_s": t1 - t0,
@@ -89,6 +89,13 @@ def lower_and_compile(fn, *args, breakdown: bool = False) -> dict:
         "total_s": t3 - t0,
         "equations": count_equations(traced.jaxpr.jaxpr),
     }
+    return row, traced, lowered, compiled
+
+
+def lower_and_compile(fn, *args, breakdown: bool = False) -> dict:
+    """Seconds to trace, lower and compile a fresh ``jax.jit(fn)``; with
+    ``breakdown``, also to compile it at XLA backend optimisation level 0."""
+    row, traced, lowered, _ = timed_compile(fn, *args)
     if breakdown:
         row["by_source"] = dict(sorted(equations_by_source(traced.jaxpr.jaxpr).items(), key=lambda kv: -kv[1]))
         t = time.perf_counter()

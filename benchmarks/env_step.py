@@ -25,7 +25,7 @@ import jax.numpy as jnp
 
 import qpjax  # noqa: F401  (XLA flags before jax starts)
 from benchmarks.common import environment, markdown_table, save
-from benchmarks.compile_times import count_equations
+from benchmarks.compile_times import timed_compile
 from qpjax import envs
 
 ENVS = ("ArmReach", "ArmReachTwist", "AUVStationKeeping", "AUVStationKeepingTwist")
@@ -55,15 +55,8 @@ def row(name: str, batch: int, unroll: int, repeats: int) -> dict:
     core = envs.make_core(name)
     state = jax.jit(jax.vmap(core.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
     action = jnp.zeros((batch, core.action_size), state.obs.dtype)
-    t0 = time.perf_counter()
-    traced = jax.jit(rollout(core, unroll)).trace(state, action)
-    t1 = time.perf_counter()
-    lowered = traced.lower()
-    t2 = time.perf_counter()
-    compiled = lowered.compile()
-    t3 = time.perf_counter()
-    out = {"env": name, "batch": batch, "unroll": unroll, "trace_s": t1 - t0, "lower_s": t2 - t1}
-    out.update(compile_s=t3 - t2, equations=count_equations(traced.jaxpr.jaxpr))
+    timing, *_, compiled = timed_compile(rollout(core, unroll), state, action)
+    out = {"env": name, "batch": batch, "unroll": unroll, **timing}
     jax.block_until_ready(compiled(state, action))  # first call: transfers, allocation
     best = float("inf")
     for _ in range(repeats):

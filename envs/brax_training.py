@@ -112,16 +112,18 @@ def _device_put_replicated(x, devices):
     return jax.tree.map(lambda a: jax.device_put(jnp.stack([jnp.asarray(a)] * len(devices)), sharding), x)
 
 
+def _jax_device_put_replicated():
+    """jax's own ``device_put_replicated``, or ``None`` where it was removed (jax ≥ 0.11)."""
+    with warnings.catch_warnings():  # jax < 0.11 warns that the name is deprecated
+        warnings.simplefilter("ignore", DeprecationWarning)
+        fn = getattr(jax, "device_put_replicated", None)
+    return fn if callable(fn) else None
+
+
 def ensure_brax_compat() -> None:
     """Give jax back ``device_put_replicated`` where it was removed (jax ≥ 0.11), for
     brax 0.14.2's PPO; a no-op where jax has it. Call it before brax's PPO."""
-    try:
-        with warnings.catch_warnings():  # jax < 0.11 warns that the name is deprecated
-            warnings.simplefilter("ignore", DeprecationWarning)
-            present = callable(getattr(jax, "device_put_replicated", None))
-    except AttributeError:
-        present = False
-    if not present:
+    if _jax_device_put_replicated() is None:
         jax.device_put_replicated = _device_put_replicated
 
 
@@ -130,15 +132,12 @@ def replicated_on_pmap_axis():
     """Within the block, ``jax.device_put_replicated`` is :func:`_device_put_replicated`
     (brax's PPO replicates its training state with it, then pmaps over it); the
     one jax had, or none, is put back after."""
-    missing = object()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        before = getattr(jax, "device_put_replicated", missing)
+    before = _jax_device_put_replicated()
     jax.device_put_replicated = _device_put_replicated
     try:
         yield
     finally:
-        if before is missing:
+        if before is None:
             del jax.device_put_replicated
         else:
             jax.device_put_replicated = before

@@ -35,6 +35,7 @@ import numpy as np
 from mujoco import mjx
 
 from qpjax.errors import ConfigurationError, ModelError
+from qpjax.rotation import skew
 
 
 class Frame(NamedTuple):
@@ -300,15 +301,8 @@ def dynamics_bodies(m: mjx.Model | mujoco.MjModel, dofs: tuple[int, ...]) -> lis
     inertia matrix and the bias force of ``dofs``: every body moved by one of
     ``dofs`` (the subtrees of their bodies) and the chains above them, in tree
     order. Static."""
-    parent, dof_body = np.asarray(m.body_parentid), np.asarray(m.dof_bodyid)
-    roots = {int(dof_body[i]) for i in dofs}
-    moved = []
-    for b in range(1, int(m.nbody)):
-        a = b
-        while a != 0 and a not in roots:
-            a = int(parent[a])
-        if a != 0:
-            moved.append(b)
+    roots = {int(np.asarray(m.dof_bodyid)[i]) for i in dofs}
+    moved = [b for b in range(1, int(m.nbody)) if roots.intersection(_ancestors(m, [b]))]
     return _ancestors(m, moved)
 
 
@@ -415,8 +409,7 @@ def _spatial_inertia(mass, com: jax.Array, inertia: jax.Array) -> jax.Array:
     """``(6, 6)`` a body's inertia about the world origin, mapping ``[ω; v_O]`` to
     ``[n_O; F]``: ``[[I_c + m [c]×[c]×ᵀ, m [c]×], [m [c]×ᵀ, m 1]]`` with ``c`` the
     COM and ``I_c`` the world-aligned inertia about it."""
-    z = jnp.zeros((), com.dtype)
-    C = jnp.stack([jnp.stack([z, -com[2], com[1]]), jnp.stack([com[2], z, -com[0]]), jnp.stack([-com[1], com[0], z])])
+    C = skew(com)
     top = jnp.concatenate([inertia + mass * (C @ C.T), mass * C], axis=1)
     bottom = jnp.concatenate([mass * C.T, mass * jnp.eye(3, dtype=com.dtype)], axis=1)
     return jnp.concatenate([top, bottom], axis=0)
@@ -428,7 +421,7 @@ def _chain_dynamics(m, d: mjx.Data, dofs: tuple[int, ...], xpos, xrot, joints) -
     dtype = d.qpos.dtype
     const = lambda a: jnp.asarray(np.asarray(a, np.float64), dtype)
     parent = np.asarray(m.body_parentid)
-    bodies = [b for b in joints]  # tree order
+    bodies = list(joints)  # tree order
     gravity = np.zeros(3) if int(m.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_GRAVITY) else m.opt.gravity
     # forward: velocity V and velocity-product acceleration A (gravity as the base's −g)
     V = {0: jnp.zeros(6, dtype)}
