@@ -55,6 +55,7 @@ VARIANTS = {
     "scene-raw": ("ArmReach", {"robot": "arm3_scene"}),
     "scene-twist": ("ArmReachTwist", {"robot": "arm3_scene"}),
     # reverse mode through the physics (no MJX constraint solver): for benchmarks.train_apg
+    "arm-twist-diff": ("ArmReachTwist", {"differentiable": True}),
     "arm3-twist-diff": ("ArmReachTwist", {"robot": "arm3", "differentiable": True}),
     # ... with the precision bonus (PPO's best arm3 reward, arm3-twist-bonus)
     "arm3-twist-diff-bonus": ("ArmReachTwist", {"robot": "arm3", "differentiable": True, "precision_bonus": 1.0}),

@@ -235,6 +235,12 @@ def train(
         A record like :func:`qpjax.envs.apg.train`'s (``trainer`` ``"shac"``, the
         settings under ``shac``), its ``curve`` entries also with the mean actor
         loss and critic loss since the previous evaluation."""
+    if (horizon * num_envs) % critic_minibatches:
+        raise ConfigurationError(
+            f"the critic's minibatches split the window's horizon * num_envs = {horizon * num_envs} "
+            f"samples evenly: critic_minibatches={critic_minibatches} does not divide it "
+            f"(choose horizon, num_envs and critic_minibatches so that it does)"
+        )
     env = envs.make_core(env_name, **(env_kwargs or {}))
     key = jax.random.PRNGKey(seed)
     key, k_actor, k_critic, k_reset = jax.random.split(key, 4)

@@ -17,7 +17,7 @@ import numpy as np
 from mujoco import mjx
 
 import qpjax  # noqa: F401  (XLA flags before jax starts)
-from qpjax import models, rotation, scenarios
+from qpjax import models, rotation, scenarios, trace_cache
 
 
 def main(argv=None):
@@ -46,19 +46,22 @@ def main(argv=None):
         )
         return mjx.step(mm, d.replace(ctrl=cmd.joint_force)), (err_p, err_r, cmd.status)
 
-    def step(d, _):
-        d, out = jax.vmap(one_arm)(d, params)
-        return d, out
+    def rollout(d, p):
+        def step(d, _):
+            return jax.vmap(one_arm)(d, p)
 
-    run = jax.jit(lambda d: jax.lax.scan(step, d, None, length=steps)[1])
+        return jax.lax.scan(step, d, None, length=steps)[1]
+
     print(
-        f"compiling the {steps}-step rollout of {args.batch} controlled arms (about a minute on 2 CPU cores)...",
+        f"compiling the {steps}-step rollout of {args.batch} controlled arms (about a minute on 2 CPU cores "
+        "the first time; the trace and the program are cached for the next run)...",
         flush=True,
     )
     t0 = time.perf_counter()
-    compiled = run.lower(data).compile()
+    key = f"qpjax.demo panda 2L-torque steps={steps} iterations={args.iterations}"
+    compiled = trace_cache.jit(rollout, data, params, key=key).lower(data, params).compile()
     t1 = time.perf_counter()
-    err_p, err_r, status = jax.block_until_ready(compiled(data))
+    err_p, err_r, status = jax.block_until_ready(compiled(data, params))
     t2 = time.perf_counter()
     print(
         f"qpjax demo: {args.batch} Panda arms, 2-level controller (pose > posture), joint position, "
@@ -66,7 +69,7 @@ def main(argv=None):
         f"on {jax.devices()[0].platform}"
     )
     print(
-        f"compile {t1 - t0:.1f} s, run {t2 - t1:.2f} s "
+        f"trace and compile {t1 - t0:.1f} s, run {t2 - t1:.2f} s "
         f"({(t2 - t1) / (steps * args.batch) * 1e6:.0f} µs per arm-step incl. physics)"
     )
     print(

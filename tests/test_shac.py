@@ -84,3 +84,15 @@ def test_linear_decay_takes_each_rate_to_zero_over_the_iterations():
                 x = optax.apply_updates(x, updates)
     with pytest.raises(ConfigurationError, match="learning_rate_decay must be 'constant' or 'linear'"):
         shac.optimizers(lr, lr, iterations, critic_steps, 1.0, "cosine")
+
+
+def test_minibatches_that_do_not_split_the_window_are_refused_before_building():
+    """``horizon * num_envs`` samples split into ``critic_minibatches``: 5 × 2 = 10
+    into 4 is refused by name, before any env or compile (the error used to be
+    a reshape ``TypeError`` deep in the first iteration's trace)."""
+    import pytest
+
+    from qpjax.errors import ConfigurationError
+
+    with pytest.raises(ConfigurationError, match="critic_minibatches=4 does not divide it"):
+        shac.train("NoSuchEnv", num_envs=2, horizon=5, critic_minibatches=4)

@@ -8,6 +8,7 @@
 #   tools/gpu_suite.sh bench      # hierarchy, peers (qpjax 1-3 levels, torque, AUV, MJX step, qpax)
 #   tools/gpu_suite.sh minkwarp   # mink-warp beside qpjax (needs warp-lang, mujoco-warp, mink-warp importable)
 #   tools/gpu_suite.sh ppo        # PPO, layer vs raw actions, arm and AUV (full config, time-limited)
+#   tools/gpu_suite.sh shac       # SHAC through the QP layer on the full-config Panda reach (beside ppo's curves)
 #   tools/gpu_suite.sh envs       # one batched env step, raw actions beside the QP layer (arm, PPO's batch 2048 and 16384)
 #   tools/gpu_suite.sh kernel     # the Pallas level kernel beside the XLA path (controllers, mjx.step, grad,
 #                                 # batches 1024 ... 262144), then both paths' kernel profiles at 16384
@@ -18,7 +19,7 @@
 # dependencies as cp312 wheels in .whl/ (carry it) are enough: they are
 # installed first where .whl/ is there.
 #
-# Results land in benchmarks/results/ (PPO: ppo_<name>_full_gpu.json / .png);
+# Results land in benchmarks/results/ (PPO: ppo_<name>_full_gpu.json / .png; SHAC: shac_arm_gpu.*);
 # with $OUT set, the log and a tarball of them are copied there.
 set -u
 cd "$(dirname "$0")/.."
@@ -68,7 +69,15 @@ case "$1" in
         --seeds ${PPO_SEEDS:-0} ${PPO_TIMESTEPS:+--timesteps $PPO_TIMESTEPS}
     done
     ;;
-  *) echo "usage: $0 profile|bench|minkwarp|ppo|envs|kernel" >&2; exit 2 ;;
+  shac)
+    for spec in ${SHAC_RUNS:-64:600:420}; do  # num_envs:iterations:limit_s (horizon 25: num_envs x 25 steps an iteration)
+      IFS=: read -r n iterations limit <<< "$spec"
+      run "$limit" python3 -m benchmarks apg --trainer shac --variant arm-twist-diff --name arm --num-envs "$n" \
+        --horizon 25 --iterations "$iterations" --learning-rate-decay linear --num-evals 21 --tag "-${n}envs-decay" \
+        --out benchmarks/results
+    done
+    ;;
+  *) echo "usage: $0 profile|bench|minkwarp|ppo|shac|envs|kernel" >&2; exit 2 ;;
 esac
 tar czf "$out/results_$1.tgz" benchmarks/results/*gpu* 2>/dev/null
 ls -la "$out"
