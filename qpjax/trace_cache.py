@@ -43,6 +43,8 @@ import jax
 import numpy as np
 from jax import export
 
+from qpjax.errors import ArgumentTypeError
+
 SUBDIRECTORY = "qpjax-traced"
 
 
@@ -156,7 +158,7 @@ def jit(fn, *args, key: str):
         A jitted function; on a warm run it was deserialized, not traced.
     """
     if not isinstance(key, str) or not key:
-        raise TypeError(f"key must be a non-empty string naming what fn closes over, got {key!r}")
+        raise ArgumentTypeError(f"key must be a non-empty string naming what fn closes over, got {key!r}")
     where = directory()
     if where is None or not _can_serialize():
         return jax.jit(fn)
@@ -181,7 +183,7 @@ def jit(fn, *args, key: str):
     def call(*call_args):
         leaves, tree = jax.tree.flatten(call_args)
         if tree != in_tree:
-            raise TypeError(f"arguments of tree structure {tree}, but this program was traced for {in_tree}")
+            raise ArgumentTypeError(f"arguments of tree structure {tree}, but this program was traced for {in_tree}")
         return jax.tree.unflatten(out_tree, exported.call(*leaves))
 
     return jax.jit(call)

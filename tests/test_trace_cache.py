@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import qpjax  # noqa: F401
+import qpjax
 from qpjax import trace_cache
 
 
@@ -53,6 +53,8 @@ def test_a_warm_call_loads_the_program_instead_of_tracing(cache):
         np.testing.assert_allclose(np.asarray(got["y"]), want["y"], rtol=1e-12)
         np.testing.assert_allclose(float(got["n"]), want["n"], rtol=1e-12)
     np.testing.assert_allclose(np.asarray(out["y"]), _reference(x, p)["y"], rtol=1e-12)
+    with pytest.raises(qpjax.errors.ArgumentTypeError, match="but this program was traced for"):
+        warm(x, {"w": p["w"]})  # another tree structure: refused by name, not a shape error inside
 
 
 def test_key_shape_dtype_and_a_damaged_file_each_trace_again(cache):
