@@ -41,10 +41,18 @@ def parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--num-evals", type=int, default=11)
     ap.add_argument("--episode-seconds", type=float, default=None, help="default: the variant's small config")
-    ap.add_argument("--tag", default="", help="appended to the run label (a setting under study)")
+    ap.add_argument(
+        "--tag", default="", help="appended to the run label after a '-' (a setting under study: --tag 8envs)"
+    )
     ap.add_argument("--name", default=None, help="result file stem (default: the variant's env)")
     add_out_argument(ap)
     return ap
+
+
+def run_label(trainer: str, variant: str, tag: str = "") -> str:
+    """``<trainer>-<variant>[-<tag>]``; ``--tag=-8envs`` (the older spelling) gives the label of ``--tag 8envs``."""
+    tag = tag.lstrip("-")
+    return f"{trainer}-{variant}" + (f"-{tag}" if tag else "")
 
 
 def main(argv=None) -> int:
@@ -56,7 +64,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     stem = f"{args.trainer}_{args.name or args.variant.split('-')[0]}_{training.device_kind()}"
     path = out / f"{stem}.json"
-    label = f"{args.trainer}-{args.variant}{args.tag}"
+    label = run_label(args.trainer, args.variant, args.tag)
     keep = [r for r in json.loads(path.read_text())["runs"]] if path.exists() else []
     env_info = environment()
     records = []

@@ -86,6 +86,22 @@ def test_training_runners_write_outside_the_committed_results(tmp_path, capsys):
     assert json.loads(path.read_text())["summary"]["auv-raw"]["steps_to_90_mean"] == 100
 
 
+def test_a_run_tag_is_one_argument_with_or_without_its_dash():
+    """``--tag 8envs`` parses (a value starting with '-' is read by argparse as an
+    option: ``--tag -8envs`` exits with a usage error), and both spellings give
+    the label ``shac-arm3-twist-8envs``; no tag, no trailing dash."""
+    import pytest
+
+    from benchmarks import train_apg
+
+    assert train_apg.parser().parse_args(["--tag", "8envs"]).tag == "8envs"
+    with pytest.raises(SystemExit):
+        train_apg.parser().parse_args(["--tag", "-8envs"])
+    for tag in ("8envs", "-8envs"):
+        assert train_apg.run_label("shac", "arm3-twist", tag) == "shac-arm3-twist-8envs"
+    assert train_apg.run_label("apg", "auv-twist") == "apg-auv-twist"
+
+
 def test_importing_the_brax_wrappers_patches_nothing(python_process):
     """``ensure_brax_compat`` is called by the trainer, not at import; once called,
     ``jax.device_put_replicated`` gives a stacked copy per device."""

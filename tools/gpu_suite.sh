@@ -73,7 +73,7 @@ case "$1" in
     for spec in ${SHAC_RUNS:-64:600:420}; do  # num_envs:iterations:limit_s (horizon 25: num_envs x 25 steps an iteration)
       IFS=: read -r n iterations limit <<< "$spec"
       run "$limit" python3 -m benchmarks apg --trainer shac --variant arm-twist-diff --name arm --num-envs "$n" \
-        --horizon 25 --iterations "$iterations" --learning-rate-decay linear --num-evals 21 --tag "-${n}envs-decay" \
+        --horizon 25 --iterations "$iterations" --learning-rate-decay linear --num-evals 21 --tag "${n}envs-decay" \
         --out benchmarks/results
     done
     ;;
