@@ -13,7 +13,9 @@ applied (arm: zero joint velocity with gravity compensation; AUV: zero thrust).
 * :class:`ArmTwistLayer` — action ``a ∈ [-1, 1]^(6+k)``: the tool site's twist
   ``[v; ω] = [0.5 m/s · a₀:₃; 1.5 rad/s · a₃:₆]`` (world frame; a position-reach
   env such as ``ArmReach("arm3")`` takes ``v`` only, ``a ∈ [-1, 1]^(3+k)``) at level 0, a
-  posture at level 1, hard joint position, velocity and torque limits (the
+  posture at level 1, hard joint position (over the env's physics substeps,
+  :class:`qpjax.constraints.JointPositionConstraint`, and braking in time,
+  :class:`qpjax.constraints.JointBrakingConstraint`), velocity and torque limits (the
   velocity limits at ``velocity_margin`` = 98 % of the model's: the QP plans the
   next velocity from the step's start, and over the 5 physics substeps in which the
   mass matrix and bias forces change the arm overshot it by up to 1.1 %) (and
@@ -34,6 +36,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
 import qpjax
@@ -43,6 +46,23 @@ from qpjax.envs.auv_station_keeping import AUVStationKeeping
 from qpjax.envs.common import TaskEnv
 from qpjax.envs.state import EnvState
 from qpjax.errors import ArgumentTypeError, ConfigurationError
+
+
+def braking_deceleration(model: mujoco.MjModel, share: float) -> np.ndarray:
+    """``share · (τ_max − |g|) / M_ii`` per joint at the model's home keyframe
+    (its first; ``qpos0`` without one): a deceleration the torque limits ``τ_max``
+    leave after the gravity torque ``g`` (at least a tenth of ``τ_max``), on the
+    joint's own inertia ``M_ii``. The share is the margin for configurations
+    where ``M_ii`` or ``g`` is larger and for the coupling the diagonal ignores."""
+    d = mujoco.MjData(model)
+    d.qpos[:] = model.key_qpos[0] if model.nkey else model.qpos0
+    mujoco.mj_forward(model, d)
+    inertia = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, d, inertia)
+    tau = np.abs(model.actuator_ctrlrange[:, 1] * model.actuator_gear[:, 0])
+    dofs = model.jnt_dofadr[model.actuator_trnid[:, 0]]  # every actuator drives one hinge (ArmReach's models)
+    room = np.maximum(tau - np.abs(d.qfrc_bias[dofs]), 0.1 * tau)
+    return share * room / np.diag(inertia)[dofs]
 
 
 class ArmTwistLayer:
@@ -56,6 +76,8 @@ class ArmTwistLayer:
         iterations: interior-point iterations per level.
         velocity_margin: the fraction of the model's joint velocity limits the
             QP keeps to (module docstring).
+        braking: the share of the torque limits' deceleration the braking bound
+            counts on (:func:`braking_deceleration`).
     """
 
     def __init__(
@@ -66,9 +88,12 @@ class ArmTwistLayer:
         log_weights: tuple[str, ...] = (),
         iterations: int = 20,
         velocity_margin: float = 0.98,
+        braking: float = 0.25,
     ):
         if not 0.0 < velocity_margin <= 1.0:
             raise ConfigurationError(f"velocity_margin must be in (0, 1], got {velocity_margin}")
+        if not 0.0 < braking <= 1.0:
+            raise ConfigurationError(f"braking must be in (0, 1], got {braking}")
         ctrl = qpjax.KinematicTreeController(
             env.model,
             dt=env.control_dt,
@@ -79,9 +104,16 @@ class ArmTwistLayer:
         ctrl.add_task("twist", tasks.BodyVelocityTask(env.site_name), priority=0)
         ctrl.add_task("posture", tasks.JointPositionTask(), priority=1, weight=0.1)
         ctrl.add_task("damping", tasks.JointVelocityTask(), priority=1, weight=0.01)
-        ctrl.add_constraint("position", constraints.JointPositionConstraint())
+        # the torque is held over the env's physics substeps: bound the travel they make
+        ctrl.add_constraint("position", constraints.JointPositionConstraint(substeps=env.n_substeps))
         ctrl.add_constraint("velocity", constraints.JointVelocityConstraint())
         ctrl.add_constraint("torque", constraints.JointForceConstraint())
+        ctrl.add_constraint(
+            "braking",
+            constraints.JointBrakingConstraint(
+                max_deceleration=braking_deceleration(env.model, braking), substeps=env.n_substeps
+            ),
+        )
         if env.obstacle_pairs is not None:
             ctrl.add_constraint("collision", constraints.CollisionAvoidanceConstraint(env.obstacle_pairs))
         self.controller = ctrl.build()

@@ -110,6 +110,13 @@ ARM = [
     ("GenericTask", lambda: T.GenericTask(lambda p, kin: (jnp.eye(3), -kin.q), rows=3), "task", V, _joints),
     ("JointPositionConstraint", lambda: C.JointPositionConstraint(), "constraint", V, _two_sided(_joints)),
     ("JointVelocityConstraint", lambda: C.JointVelocityConstraint(), "constraint", V, _two_sided(_joints)),
+    (
+        "JointBrakingConstraint",
+        lambda: C.JointBrakingConstraint(max_deceleration=10.0, substeps=5),
+        "constraint",
+        V,
+        _two_sided(_joints),
+    ),
     ("JointAccelerationConstraint", lambda: C.JointAccelerationConstraint(), "constraint", V, _two_sided(_joints)),
     ("JointForceConstraint", lambda: C.JointForceConstraint(), "constraint", F, _two_sided(_joints)),
     ("BodyVelocityConstraint", lambda: C.BodyVelocityConstraint("tip"), "constraint", V, _two_sided(_twist)),

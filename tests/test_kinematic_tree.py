@@ -273,6 +273,92 @@ def test_force_limits_include_bias(arm3):
     np.testing.assert_allclose(force - b, M @ (v - qd) / dt, atol=1e-5)
 
 
+def test_position_limit_holds_after_the_physics_substeps(arm3):
+    """A torque held over a 10 ms control period and integrated by MuJoCo's 5
+    Euler steps of 2 ms (C ``mj_step`` is the reference): with ``substeps=5`` the
+    shoulder, driven at its limit while moving towards it at 1.5 rad/s, ends the
+    period on the limit; with the one-step bound ``q + dt v`` it ends
+    ``0.4 (q̇ − v) dt`` past it (about 2 mrad here)."""
+    dt, n = 0.01, 5
+    hi = arm3.jnt_range[1, 1]
+    q, qd = np.array([0.3, hi - 0.01, 0.4]), np.array([0.0, 1.5, 0.0])
+    ends = {}
+    for substeps in (1, n):
+        c, solve = build(
+            arm3,
+            [("joints", T.JointVelocityTask(), 0, 1.0)],
+            [("position", C.JointPositionConstraint(substeps=substeps))],
+            dt=dt,
+            force_output=True,
+            include_bias_force_in_command=True,
+        )
+        p = c.init_params()
+        p["joints"] = p["joints"]._replace(target=np.array([0.0, 2.0, 0.0]))  # pushes the shoulder on
+        cmd = solve(p, c.make_data(q, qd))
+        assert int(cmd.status) == qpjax.Status.SOLUTION_FOUND
+        v = float(cmd.joint_velocity[1])
+        d = c_state(arm3, q, qd)
+        d.ctrl[:] = np.asarray(cmd.joint_force) / arm3.actuator_gear[:, 0]
+        for _ in range(n):
+            mujoco.mj_step(arm3, d)
+        ends[substeps] = (float(d.qpos[1]) - hi, v)
+    past, v1 = ends[1]
+    np.testing.assert_allclose(past, 0.4 * (qd[1] - v1) * dt, rtol=0.05)  # the one-step bound overshoots
+    assert past > 1.5e-3
+    past, v5 = ends[n]
+    assert abs(past) < 2e-5  # on the limit: the bound is the physics' travel
+    np.testing.assert_allclose(v5, (0.01 - 0.4 * qd[1] * dt) / (0.6 * dt), rtol=1e-6)
+    with pytest.raises(qpjax.errors.ConfigurationError, match="substeps must be a positive integer"):
+        C.JointPositionConstraint(substeps=0)
+
+
+def test_braking_bound_stops_a_fast_joint_at_its_limit(arm3):
+    """Closed loop in C MuJoCo (5 ``mj_step`` of 2 ms a 10 ms period, the
+    controller's torque held): the shoulder, driven at 2 rad/s towards its limit
+    1 rad away under its 20 N·m torque limit. With the one-period position
+    bound alone it arrives too fast to stop: unsolved steps and a joint past its
+    range. With the braking bound every step is solved, the joint never passes
+    the limit (to the substeps' change of the mass matrix) and ends on it."""
+    hi = arm3.jnt_range[1, 1]
+
+    def closed_loop(braking):
+        constraints = [
+            ("position", C.JointPositionConstraint(substeps=5)),
+            ("torque", C.JointForceConstraint()),
+        ]
+        if braking:
+            constraints.append(("braking", C.JointBrakingConstraint(max_deceleration=10.0, substeps=5)))
+        c, solve = build(
+            arm3,
+            [("joints", T.JointVelocityTask(), 0, 1.0)],
+            constraints,
+            dt=0.01,
+            force_output=True,
+            include_bias_force_in_command=True,
+        )
+        p = c.init_params()
+        p["joints"] = p["joints"]._replace(target=np.array([0.0, 2.0, 0.0]))
+        d = c_state(arm3, np.array([0.3, hi - 1.0, 0.4]))
+        unsolved, past = 0, -np.inf
+        for _ in range(120):
+            cmd = solve(p, c.make_data(d.qpos.copy(), d.qvel.copy()))
+            unsolved += int(cmd.status) != qpjax.Status.SOLUTION_FOUND
+            d.ctrl[:] = np.asarray(cmd.joint_force) / arm3.actuator_gear[:, 0]
+            for _ in range(5):
+                mujoco.mj_step(arm3, d)
+            past = max(past, float(d.qpos[1]) - hi)
+        return unsolved, past, float(d.qpos[1]) - hi
+
+    unsolved, past, _ = closed_loop(braking=False)
+    assert unsolved >= 1 and past > 5e-3
+    unsolved, past, end = closed_loop(braking=True)
+    assert unsolved == 0
+    assert past < 1e-6
+    assert abs(end) < 1e-5
+    with pytest.raises(qpjax.errors.ConfigurationError, match="max_deceleration must be > 0"):
+        C.JointBrakingConstraint(max_deceleration=[1.0, 0.0, 1.0])
+
+
 @pytest.mark.slow
 def test_batched_equals_loop_and_gradient_matches_fd(arm3):
     c, solve = build(

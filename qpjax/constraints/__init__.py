@@ -5,6 +5,8 @@ from qpjax.constraints.body import BodyVelocityConstraint
 from qpjax.constraints.collision import CollisionAvoidanceConstraint, CollisionAvoidanceParams
 from qpjax.constraints.joint import (
     JointAccelerationConstraint,
+    JointBrakingConstraint,
+    JointBrakingParams,
     JointForceConstraint,
     JointPositionConstraint,
     JointVelocityConstraint,
@@ -18,6 +20,8 @@ __all__ = [
     "Constraint",
     "ConstraintRows",
     "JointAccelerationConstraint",
+    "JointBrakingConstraint",
+    "JointBrakingParams",
     "JointForceConstraint",
     "JointPositionConstraint",
     "JointVelocityConstraint",

@@ -28,7 +28,7 @@ from jax.typing import ArrayLike
 
 from qpjax.constraints.base import CommandLimits, Constraint, ConstraintRows
 from qpjax.context import BuildContext, State
-from qpjax.errors import ModelError
+from qpjax.errors import ConfigurationError, ModelError
 from qpjax.params import params_type
 from qpjax.variables import JOINT_FORCE, JOINT_VELOCITY
 
@@ -153,15 +153,124 @@ class _JointConstraint(Constraint):
         return ConstraintRows({var: jnp.concatenate([E, -E])}, jnp.concatenate([upper_h, lower_h]))
 
 
+def _substeps(substeps) -> tuple[int, float]:
+    """``(n, c)``: the physics substeps a command's torque is held over, and the
+    share ``c = (n + 1) / (2 n)`` of the period's travel its velocity makes."""
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise ConfigurationError(f"substeps must be a positive integer, got {substeps!r}")
+    n = int(substeps)
+    return n, (n + 1) / (2 * n)
+
+
 class JointPositionConstraint(_JointConstraint):
-    """``q_min ≤ q + dt v ≤ q_max``: the next position stays in range."""
+    """``q_min ≤ q + dt ((1 − c) q̇ + c v) ≤ q_max``: the position after the
+    control period stays in range.
+
+    ``c`` says how the commanded velocity ``v`` moves the joint over the period
+    ``dt``. With ``substeps = 1`` (default) ``c = 1``: the joint moves at ``v``
+    for the whole period (a velocity servo, or a torque integrated in one
+    physics step), ``q + dt v``. A torque held over ``dt`` and integrated in
+    ``n = substeps`` semi-implicit Euler steps of ``dt / n`` ramps the velocity
+    from ``q̇`` to ``v`` (constant acceleration ``(v − q̇) / dt``), and the joint
+    travels ``dt ((n − 1) q̇ + (n + 1) v) / (2 n)``: ``c = (n + 1) / (2 n)``,
+    0.6 for MuJoCo's 5 steps of 2 ms in a 10 ms period. With ``c = 1`` there, a
+    joint braking into its limit (``v < q̇``) ends the period
+    ``(1 − c) dt (q̇ − v)`` past the bound the QP kept.
+
+    Args:
+        joints: the constrained joints (default: every controlled joint).
+        substeps: physics steps per control period over which the command's
+            torque is held (``force_output`` controllers driving MuJoCo's
+            Euler integrator); 1 for a velocity command.
+    """
+
+    def __init__(self, joints: Sequence[str] | None = None, substeps: int = 1) -> None:
+        super().__init__(joints)
+        self.substeps, self.velocity_share = _substeps(substeps)
 
     def default_params(self, ctx: BuildContext) -> JointBoundsParams:
         return JointBoundsParams(*model_position_limits(ctx, self._idx))
 
     def rows(self, params: JointBoundsParams, state: State) -> ConstraintRows:
         q = state.kin.q[self._idx]
-        return self._box(JOINT_VELOCITY, params.upper - q, q - params.lower, q.dtype, state.dt)
+        if self.substeps == 1:
+            return self._box(JOINT_VELOCITY, params.upper - q, q - params.lower, q.dtype, state.dt)
+        c = self.velocity_share
+        drift = (1.0 - c) * state.dt * state.kin.qdot[self._idx]  # travel that v cannot change
+        return self._box(JOINT_VELOCITY, params.upper - q - drift, q - params.lower + drift, q.dtype, c * state.dt)
+
+
+@params_type
+class JointBrakingParams(NamedTuple):
+    """The range ``lower ≤ q ≤ upper`` a joint must be able to stop in, and the
+    deceleration it can count on to stop."""
+
+    lower: jax.Array  # (k,)
+    upper: jax.Array  # (k,)
+    max_deceleration: jax.Array  # (k,), > 0; inf: no braking bound
+    active: jax.Array = 1.0  # 1: on; 0: the element contributes no rows (traced: switch it any tick)
+
+
+class JointBrakingConstraint(_JointConstraint):
+    """The joint can still stop inside its range: at the period's end, braking at
+    ``a = max_deceleration`` from the commanded velocity ``v`` stops it before
+    ``q_max`` (and ``q_min``).
+
+    With the position after the period ``q' = q + dt ((1 − c) q̇ + c v)``
+    (:class:`JointPositionConstraint`, ``c = (n + 1) / (2 n)`` for ``n =
+    substeps``) and the stopping distance ``v² / (2 a)``, ``q' + v² / (2 a) ≤
+    q_max`` is, for ``v ≥ 0``::
+
+        v ≤ −a c dt + √((a c dt)² + 2 a G),   G = max(q_max − q − (1 − c) dt q̇, 0)
+
+    a bound on ``v`` that the state fixes (mirrored at ``q_min``). A position
+    bound alone looks one period ahead: a joint that arrives near its limit
+    faster than its torque can stop it in one period has no feasible command
+    left. With this bound it slows down in time: where the previous command
+    kept it, braking at ``a`` stays feasible (the discrete stopping distance is
+    below ``v² / (2 a)`` for ``c ≥ 1/2``). ``a`` must be a deceleration the
+    torque limits give in every configuration near the limit; inf turns the
+    bound off.
+
+    Args:
+        joints: the constrained joints (default: every controlled joint).
+        max_deceleration: ``a`` (rad/s² or m/s²), a scalar or one per joint.
+        substeps: as in :class:`JointPositionConstraint`.
+    """
+
+    def __init__(
+        self,
+        joints: Sequence[str] | None = None,
+        max_deceleration: ArrayLike | Sequence[float] = 10.0,
+        substeps: int = 1,
+    ) -> None:
+        super().__init__(joints)
+        a = np.asarray(max_deceleration, np.float64)
+        if np.any(~(a > 0)):
+            raise ConfigurationError(f"max_deceleration must be > 0 (inf: off), got {max_deceleration!r}")
+        self.max_deceleration = a
+        self.substeps, self.velocity_share = _substeps(substeps)
+
+    def default_params(self, ctx: BuildContext) -> JointBrakingParams:
+        k = len(self._idx)
+        return JointBrakingParams(*model_position_limits(ctx, self._idx), self.max_deceleration * np.ones(k))
+
+    def rows(self, params: JointBrakingParams, state: State) -> ConstraintRows:
+        q, qd = state.kin.q[self._idx], state.kin.qdot[self._idx]
+        c = self.velocity_share
+        drift = (1.0 - c) * state.dt * qd
+        a = jnp.asarray(params.max_deceleration, q.dtype)
+        finite = jnp.isfinite(a)
+        a = jnp.where(finite, a, 1.0)
+        acdt = a * c * state.dt
+
+        def fastest(room):  # the largest speed from which the joint stops within `room`
+            v = -acdt + jnp.sqrt(acdt**2 + 2.0 * a * jnp.maximum(room, 0.0))
+            return jnp.where(finite, v, jnp.inf)
+
+        upper = fastest(params.upper - q - drift)
+        lower = fastest(q - params.lower + drift)
+        return self._box(JOINT_VELOCITY, upper, lower, q.dtype)
 
 
 class JointVelocityConstraint(_JointConstraint):
