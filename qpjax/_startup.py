@@ -101,9 +101,14 @@ def import_mjx_quietly() -> None:
             print(line)
 
 
+def compilation_cache_wanted() -> bool:
+    """False when ``QPJAX_COMPILATION_CACHE`` turns the cache off (``0``, ``off``, ``false``, ``no``)."""
+    return os.environ.get("QPJAX_COMPILATION_CACHE", "1").strip().lower() not in ("0", "off", "false", "no")
+
+
 def enable_compilation_cache() -> None:
     """JAX's persistent compilation cache in qpjax's cache directory (module docstring)."""
-    if os.environ.get("QPJAX_COMPILATION_CACHE", "1").strip().lower() in ("0", "off", "false", "no"):
+    if not compilation_cache_wanted():
         return
     import jax
 

@@ -43,6 +43,7 @@ import jax
 import numpy as np
 from jax import export
 
+from qpjax._startup import compilation_cache_wanted
 from qpjax.errors import ArgumentTypeError
 
 SUBDIRECTORY = "qpjax-traced"
@@ -50,7 +51,7 @@ SUBDIRECTORY = "qpjax-traced"
 
 def directory() -> Path | None:
     """Where traced programs are kept: beside JAX's compiled ones; ``None`` when off."""
-    if os.environ.get("QPJAX_COMPILATION_CACHE", "1").strip().lower() in ("0", "off", "false", "no"):
+    if not compilation_cache_wanted():
         return None
     root = jax.config.jax_compilation_cache_dir
     return Path(root) / SUBDIRECTORY if root else None
