@@ -8,14 +8,16 @@ the gradient of a scalar of the command through the whole hierarchy), and the
 null-space decomposition of :mod:`qpjax.solver.nullspace` alone at the stack
 sizes the Panda controllers freeze. Columns: ``trace`` (Python to jaxpr),
 ``lower`` (jaxpr to StableHLO), ``compile`` (XLA), their total and its ratio to
-``mjx.step``'s, and the jaxpr's equation count (nested ones included). With
+``mjx.step``'s, the jaxpr's equation count (nested ones included), and the
+compiled function's run time per environment (the median of repeated calls:
+what a compile-time lever costs at run time, in the same run). With
 ``--breakdown`` XLA compiles each controller again at backend optimisation
 level 0: what that takes is XLA's HLO passes and unoptimised code generation,
 the rest of ``compile`` is LLVM's optimisation; it also counts each controller's
 equations by the qpjax module that emitted them. Every row is a fresh function
 and JAX's persistent compilation cache is off for the run.
 
-    python -m benchmarks.compile_times [--grad] [--breakdown] [--levels 2L 3L]
+    python -m benchmarks.compile_times [--grad] [--breakdown] [--levels 2L 3L] [--batch 16384]
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from benchmarks.common import environment, markdown_table, save
 from qpjax.scenarios import panda_controller, panda_inputs
 from qpjax.solver import nullspace
 
-B = 1024
+B = 1024  # the default batch
 STACKS = [(6, 7), (12, 7), (13, 7), (20, 7), (27, 7)]
 
 
@@ -92,10 +94,23 @@ def timed_compile(fn, *args):
     return row, traced, lowered, compiled
 
 
-def lower_and_compile(fn, *args, breakdown: bool = False) -> dict:
-    """Seconds to trace, lower and compile a fresh ``jax.jit(fn)``; with
-    ``breakdown``, also to compile it at XLA backend optimisation level 0."""
-    row, traced, lowered, _ = timed_compile(fn, *args)
+def run_seconds(compiled, *args, repeats: int = 5) -> float:
+    """Median seconds of a call of ``compiled(*args)`` (after one warm-up call)."""
+    jax.block_until_ready(compiled(*args))
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        times.append(time.perf_counter() - t)
+    return float(np.median(times))
+
+
+def lower_and_compile(fn, *args, batch: int = 1, breakdown: bool = False) -> dict:
+    """Seconds to trace, lower and compile a fresh ``jax.jit(fn)`` and µs per
+    environment of a call (``batch`` of them); with ``breakdown``, also to
+    compile it at XLA backend optimisation level 0."""
+    row, traced, lowered, compiled = timed_compile(fn, *args)
+    row["run_us_per_env"] = run_seconds(compiled, *args) / batch * 1e6
     if breakdown:
         row["by_source"] = dict(sorted(equations_by_source(traced.jaxpr.jaxpr).items(), key=lambda kv: -kv[1]))
         t = time.perf_counter()
@@ -116,30 +131,33 @@ def decompose_rows() -> list[dict]:
     return rows
 
 
-def mjx_step_row() -> dict:
+def mjx_step_row(batch: int) -> dict:
     _, c = panda_controller("1L")
-    _, data = panda_inputs(c, B)
+    _, data = panda_inputs(c, batch)
     step = jax.vmap(mjx.step, in_axes=(None, 0))
-    row = {"what": f"mjx.step Panda, batch {B}", **lower_and_compile(step, c.mjx_model, data)}
+    row = {"what": f"mjx.step Panda, batch {batch}", **lower_and_compile(step, c.mjx_model, data, batch=batch)}
     print(row, flush=True)
     return row
 
 
-def controller_rows(levels_list, grad: bool, breakdown: bool) -> list[dict]:
+def controller_rows(levels_list, batch: int, grad: bool, breakdown: bool) -> list[dict]:
     rows = []
     for levels in levels_list:
         _, c = panda_controller(levels)
-        params, data = panda_inputs(c, B)
+        params, data = panda_inputs(c, batch)
         row = {
-            "what": f"Panda {levels}, batch {B}",
-            **lower_and_compile(jax.vmap(c.solve), params, data, breakdown=breakdown),
+            "what": f"Panda {levels}, batch {batch}",
+            **lower_and_compile(jax.vmap(c.solve), params, data, batch=batch, breakdown=breakdown),
         }
         print(row, flush=True)
         rows.append(row)
         if grad:
             out = "joint_force" if levels.endswith("torque") else "joint_velocity"
             loss = lambda p, d, out=out: jnp.sum(getattr(jax.vmap(c.solve)(p, d), out))
-            row = {"what": f"Panda {levels}, batch {B}, gradient", **lower_and_compile(jax.grad(loss), params, data)}
+            row = {
+                "what": f"Panda {levels}, batch {batch}, gradient",
+                **lower_and_compile(jax.grad(loss), params, data, batch=batch),
+            }
             print(row, flush=True)
             rows.append(row)
     return rows
@@ -150,11 +168,12 @@ def main(argv=None) -> int:
     ap.add_argument("--grad", action="store_true", help="also the controllers' gradients")
     ap.add_argument("--breakdown", action="store_true", help="also XLA at optimisation level 0 (LLVM's share)")
     ap.add_argument("--levels", nargs="+", default=["1L", "2L", "3L", "2L-torque"], help="Panda controllers")
+    ap.add_argument("--batch", type=int, default=B, help="environments a call")
     args = ap.parse_args(argv)
     jax.config.update("jax_enable_compilation_cache", False)  # fresh compiles, not the persistent cache's
     jax.jit(lambda x: x + 1).lower(1.0).compile()  # XLA's one-off start-up, charged to no row
-    step = mjx_step_row()
-    rows = [step] + controller_rows(args.levels, args.grad, args.breakdown) + decompose_rows()
+    step = mjx_step_row(args.batch)
+    rows = [step] + controller_rows(args.levels, args.batch, args.grad, args.breakdown) + decompose_rows()
     for r in rows:
         r["vs_mjx_step"] = r["total_s"] / step["total_s"]
     env = environment()
@@ -174,6 +193,7 @@ def main(argv=None) -> int:
         ("total s", "total_s", ".2f"),
         ("× mjx.step", "vs_mjx_step", ".2f"),
         ("jaxpr equations", "equations", "d"),
+        ("run µs / env", "run_us_per_env", ".2f"),
     ]
     if args.breakdown:
         columns += [("XLA at O0 s", "compile_o0_s", ".2f"), ("LLVM optimisation s", "llvm_optimisation_s", ".2f")]

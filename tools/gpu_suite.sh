@@ -10,6 +10,7 @@
 #   tools/gpu_suite.sh ppo        # PPO, layer vs raw actions, arm and AUV (full config, time-limited)
 #   tools/gpu_suite.sh shac       # SHAC through the QP layer on the full-config Panda reach (beside ppo's curves)
 #   tools/gpu_suite.sh envs       # one batched env step, raw actions beside the QP layer (arm, PPO's batch 2048 and 16384)
+#   tools/gpu_suite.sh compile    # compile and run time of the 1- to 3-level Panda controllers beside mjx.step, batch 16384
 #   tools/gpu_suite.sh kernel     # the Pallas level kernel beside the XLA path (controllers, mjx.step, grad,
 #                                 # batches 1024 ... 262144), then both paths' kernel profiles at 16384
 #
@@ -58,6 +59,9 @@ case "$1" in
   envs)
     run "${ENVS_LIMIT:-400}" python3 -m benchmarks env-step --envs ArmReachTwist ArmReach --batches 2048 16384
     ;;
+  compile)
+    run "${COMPILE_LIMIT:-300}" python3 -m benchmarks compile --levels ${COMPILE_LEVELS:-1L 2L 3L} --batch 16384
+    ;;
   kernel)
     run "${KERNEL_LIMIT:-390}" python3 -m benchmarks kernel
     run "${PROFILE_LIMIT:-120}" python3 -m benchmarks profile --batch 16384 --levels 2L --backends ipm pallas
@@ -77,7 +81,7 @@ case "$1" in
         --out benchmarks/results
     done
     ;;
-  *) echo "usage: $0 profile|bench|minkwarp|ppo|shac|envs|kernel" >&2; exit 2 ;;
+  *) echo "usage: $0 profile|bench|minkwarp|ppo|shac|envs|compile|kernel" >&2; exit 2 ;;
 esac
 tar czf "$out/results_$1.tgz" benchmarks/results/*gpu* 2>/dev/null
 ls -la "$out"

@@ -33,6 +33,7 @@ import jax.numpy as jnp
 from jax.typing import DTypeLike
 
 from qpjax.solver import linalg, nullspace
+from qpjax.solver.linalg import mm, mtv, mv
 
 
 def row_rank_tolerance(dtype: DTypeLike) -> float:
@@ -114,21 +115,21 @@ def equality_qp(
     eye = jnp.eye(n, dtype=Q.dtype)
     if differentiable:
         pinv, P = nullspace.decompose(G_w, rank_tolerance)
-        w0 = pinv @ h_w
+        w0 = mv(pinv, h_w)
     else:
         U, T = nullspace._orthonormal_rows(G_w, rank_tolerance)
         keep = jnp.diagonal(T) != 0
-        P = eye - U.T @ U
-        w0 = U.T @ _forward(T, h_w, keep)
-    L = linalg.cholesky(P @ Q @ P + c * (eye - P))
-    w = w0 - P @ linalg.cho_solve(L, P @ (Q @ w0 + q))
-    r = Q @ w + q
+        P = eye - mm(U.T, U)
+        w0 = mtv(U, _forward(T, h_w, keep))
+    L = linalg.cholesky(mm(mm(P, Q), P) + c * (eye - P))
+    w = w0 - mv(P, linalg.cho_solve(L, mv(P, mv(Q, w0) + q)))
+    r = mv(Q, w) + q
     if differentiable:
-        z_w = -(pinv.T @ r)
+        z_w = -mtv(pinv, r)
         # dependent held rows: the multipliers are z_w + ν for ν in the left null space
-        nu = jax.lax.stop_gradient((jnp.eye(k, dtype=Q.dtype) - G_w @ pinv) @ held)
+        nu = jax.lax.stop_gradient(mv(jnp.eye(k, dtype=Q.dtype) - mm(G_w, pinv), held))
     else:
-        z_w = _backward(T, -(U @ r), keep, jnp.zeros((k,), Q.dtype))
+        z_w = _backward(T, -mv(U, r), keep, jnp.zeros((k,), Q.dtype))
         nu = _backward(T, jnp.zeros((k,), Q.dtype), keep, held)  # a dependent row's weight 1
     z_w = nonnegative_shift(z_w, nu, held > 0, G_w) * held
     return w, jnp.zeros((p,), Q.dtype).at[idx].add(z_w)
@@ -155,7 +156,7 @@ def nonnegative_shift(z: jax.Array, nu: jax.Array, mask: jax.Array, rows: jax.Ar
     best = jnp.max(value)
     t = cand[jnp.argmin(jnp.where(value >= best, jnp.abs(cand), jnp.inf))]
     t = jnp.where(jnp.isfinite(t) & (scale > 0), t, 0.0)
-    moved = jnp.max(jnp.abs(rows.T @ (t * nu)), initial=0.0)
+    moved = jnp.max(jnp.abs(mtv(rows, t * nu)), initial=0.0)
     t = jnp.where(moved <= jnp.sqrt(eps) * (1.0 + jnp.max(jnp.abs(z) * mask, initial=0.0)), t, 0.0)
     return z + jax.lax.stop_gradient(t) * nu
 
@@ -224,13 +225,13 @@ def refine(
         size = 1.0 + jnp.max(jnp.abs(w), initial=0.0) + jnp.max(jnp.abs(w_eq), initial=0.0)
         # at the working set's optimum where that meets every row (else a row blocks
         # the step there and joins the working set)
-        feasible = jnp.all(G @ w_eq - h <= feasibility * (1.0 + jnp.abs(h) + jnp.abs(G) @ jnp.abs(w_eq)))
+        feasible = jnp.all(mv(G, w_eq) - h <= feasibility * (1.0 + jnp.abs(h) + mv(jnp.abs(G), jnp.abs(w_eq))))
         at_optimum = (jnp.max(jnp.abs(d), initial=0.0) <= jnp.sqrt(eps) * size) & feasible
         negative = W & (z < -eps * (1.0 + jnp.max(jnp.abs(z), initial=0.0)))
-        slack = jnp.maximum(h - G @ w, 0.0)
-        Gd = G @ d
+        slack = jnp.maximum(h - mv(G, w), 0.0)
+        Gd = mv(G, d)
         ratio = jnp.where(
-            ~W & (Gd > eps * (jnp.abs(G) @ jnp.abs(d)) + tiny), slack / jnp.where(Gd > 0, Gd, 1.0), jnp.inf
+            ~W & (Gd > eps * mv(jnp.abs(G), jnp.abs(d)) + tiny), slack / jnp.where(Gd > 0, Gd, 1.0), jnp.inf
         )
         block = jnp.argmin(ratio)
         alpha = jnp.clip(jnp.min(ratio, initial=jnp.inf), 0.0, 1.0)

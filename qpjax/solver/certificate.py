@@ -33,6 +33,7 @@ import jax
 import jax.numpy as jnp
 
 from qpjax.solver import linalg
+from qpjax.solver.linalg import mtv, mv, vv
 
 
 def box_of_rows(G: jax.Array, h: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -68,17 +69,17 @@ def gap_bound(
     down = jnp.maximum(x - lo, 0.0)
     Q0 = Q - R
     eps = 10 * jnp.finfo(w.dtype).eps
-    cost_scale = 1.0 + jnp.abs(Q0) @ jnp.abs(w) + jnp.abs(q)
+    cost_scale = 1.0 + mv(jnp.abs(Q0), jnp.abs(w)) + jnp.abs(q)
 
     def bound(z):
-        r = Q0 @ w + q + G.T @ z
+        r = mv(Q0, w) + q + mtv(G, z)
         y = linalg.cho_solve(L, r)
-        v = R @ y
+        v = mv(R, y)
         extent = jnp.where(v > 0, down, up)
         # a coordinate without any bound: a push below rounding counts as none
-        counted = jnp.isfinite(extent) | (jnp.abs(v) > eps * (cost_scale + jnp.abs(G).T @ jnp.abs(z)))
+        counted = jnp.isfinite(extent) | (jnp.abs(v) > eps * (cost_scale + mtv(jnp.abs(G), jnp.abs(z))))
         push = jnp.where(counted, jnp.abs(v) * extent, 0.0)
-        return z @ s + 0.5 * (y @ (Q0 @ y)) + jnp.sum(push)
+        return vv(z, s) + 0.5 * vv(y, mv(Q0, y)) + jnp.sum(push)
 
     z = jnp.maximum(z, 0.0)
     # both multiplier sets in one traced bound (its solve batched over the two)

@@ -34,7 +34,7 @@ import numpy as np
 from qpjax.errors import ArgumentTypeError, ConfigurationError, ShapeError
 from qpjax.solver.level import Level, level_cost, solve_level_band, solve_level_nullspace, stack
 from qpjax.solver.level import held_rows as _held_rows
-from qpjax.solver.linalg import full_precision
+from qpjax.solver.linalg import full_precision, mv
 from qpjax.solver.options import SolverOptions
 from qpjax.solver.qp import row_violation
 from qpjax.solver.status import Status
@@ -213,7 +213,7 @@ def _task_error(lv: Level, x):
     num = jnp.zeros((), x.dtype)
     w_max = jnp.zeros((), x.dtype)
     for t in lv.costs:
-        r = t.A @ x - t.b
+        r = mv(t.A, x) - t.b
         w = jnp.broadcast_to(t.weight, r.shape)
         num = num + jnp.sum(w * r**2)
         w_max = jnp.maximum(w_max, jnp.max(w, initial=0.0))

@@ -38,7 +38,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from qpjax.solver.linalg import cho_solve, cholesky
+from qpjax.solver.linalg import cho_solve, cholesky, mtv, mv
 
 
 class IPMState(NamedTuple):
@@ -47,17 +47,6 @@ class IPMState(NamedTuple):
     x: jax.Array
     s: jax.Array
     z: jax.Array
-
-
-def _mv(A, x):
-    """``A x`` as a fused multiply-and-sum (no ``dot``: XLA would emit a batched
-    matrix-vector call per problem under ``vmap``)."""
-    return jnp.sum(A * x[None, :], axis=1)
-
-
-def _mtv(A, y):
-    """``Aᵀ y``, likewise."""
-    return jnp.sum(A * y[:, None], axis=0)
 
 
 def kkt_factor(Q: jax.Array, G: jax.Array, s: jax.Array, z: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -82,8 +71,8 @@ def reduced_solve(
         Q dx + Gᵀ dz = −r_x,   z∘ds + s∘dz = −r_s,   G dx + ds = −r_z
 
     by the reduced system ``H dx = −r_x + Gᵀ((r_s − z∘r_z)/s)``."""
-    dx = cho_solve(L, -r_x + _mtv(G, (r_s - z * r_z) / s))
-    ds = -r_z - _mv(G, dx)
+    dx = cho_solve(L, -r_x + mtv(G, (r_s - z * r_z) / s))
+    ds = -r_z - mv(G, dx)
     dz = -(r_s + z * ds) / s
     return dx, ds, dz
 
@@ -132,11 +121,11 @@ def initialize(Q: jax.Array, q: jax.Array, G: jax.Array, h: jax.Array) -> IPMSta
     for ``z``) shifted into the positive orthant for ``s`` and ``z``."""
     h_c = jnp.clip(h, -INIT_BOUND, INIT_BOUND)
     L = cholesky(Q + jnp.sum(G[:, :, None] * G[:, None, :], axis=0))
-    x = cho_solve(L, -q + _mtv(G, h_c))
-    r = _mv(G, x) - h
+    x = cho_solve(L, -q + mtv(G, h_c))
+    r = mv(G, x) - h
     shift_s = jnp.max(r)  # = −min(−r)
     s = jnp.where(shift_s < 0, -r, -r + 1.0 + shift_s)
-    r_c = _mv(G, x) - h_c
+    r_c = mv(G, x) - h_c
     shift_z = -jnp.min(r_c)
     z = jnp.where(shift_z >= 0, r_c + 1.0 + shift_z, r_c)
     return IPMState(x, _keep_positive(s), _keep_positive(z))
@@ -146,8 +135,8 @@ def _step(Q, q, G, h, state: IPMState) -> IPMState:
     x, s, z = state
     s, z = _floor(s), _floor(z)
     p = s.shape[0]
-    r_x = _mv(Q, x) + q + _mtv(G, z)
-    r_z = _mv(G, x) + s - h
+    r_x = mv(Q, x) + q + mtv(G, z)
+    r_z = mv(G, x) + s - h
     w, L = kkt_factor(Q, G, s, z)
     # predictor (affine scaling)
     dx_a, ds_a, dz_a = reduced_solve(G, s, z, w, L, r_x, s * z, r_z)
@@ -168,8 +157,8 @@ def _step(Q, q, G, h, state: IPMState) -> IPMState:
 def residual(Q: jax.Array, q: jax.Array, G: jax.Array, h: jax.Array, state: IPMState) -> jax.Array:
     """``max(‖Qx + q + Gᵀz‖∞, ‖Gx + s − h‖∞, sᵀz / p)``: the stopping measure."""
     x, s, z = state
-    r_x = _mv(Q, x) + q + _mtv(G, z)
-    r_z = _mv(G, x) + s - h
+    r_x = mv(Q, x) + q + mtv(G, z)
+    r_z = mv(G, x) + s - h
     return jnp.maximum(jnp.maximum(jnp.max(jnp.abs(r_x)), jnp.max(jnp.abs(r_z))), jnp.sum(s * z) / s.shape[0])
 
 
@@ -217,8 +206,8 @@ def centre(
     def step(_, st):
         x, s, z = st
         s, z = _floor(s), _floor(z)
-        r_x = _mv(Q, x) + q + _mtv(G, z)
-        r_z = _mv(G, x) + s - h
+        r_x = mv(Q, x) + q + mtv(G, z)
+        r_z = mv(G, x) + s - h
         w, L = kkt_factor(Q, G, s, z)
         dx, ds, dz = reduced_solve(G, s, z, w, L, r_x, s * z - kappa, r_z)
         alpha = 0.99 * jnp.minimum(_max_step(s, ds), _max_step(z, dz))

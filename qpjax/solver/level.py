@@ -43,6 +43,7 @@ import jax.numpy as jnp
 from jax.typing import DTypeLike
 
 from qpjax.solver import active_set, certificate, linalg, nullspace
+from qpjax.solver.linalg import mm, mtv, mv, vv
 from qpjax.solver.options import SolverOptions
 from qpjax.solver.qp import QPSolution, duality_gap, kkt_residual, row_violation, solve_qp
 from qpjax.solver.terms import Equality, Inequality
@@ -106,8 +107,8 @@ def cost_matrices(lv: Level, n: int, dtype: DTypeLike) -> tuple[jax.Array, jax.A
         w = jnp.broadcast_to(t.weight, (m,))
         valid &= jnp.all(w >= 0)
         w = jnp.maximum(w, 0.0)
-        H = H + 2.0 * (t.A.T * w) @ t.A
-        g = g - 2.0 * t.A.T @ (w * t.b)
+        H = H + 2.0 * mm(t.A.T * w, t.A)
+        g = g - 2.0 * mtv(t.A, w * t.b)
     for t in lv.linear:
         g = g + t.c
     return H, g, valid
@@ -117,10 +118,10 @@ def level_cost(lv: Level, x: jax.Array) -> jax.Array:
     """The level's cost ``Σ ‖A x − b‖²_W + cᵀx`` at ``x``, in the terms' units."""
     c = jnp.zeros((), jnp.result_type(x))
     for t in lv.costs:
-        r = t.A @ x - t.b
+        r = mv(t.A, x) - t.b
         c = c + jnp.sum(jnp.broadcast_to(t.weight, r.shape) * r**2)
     for t in lv.linear:
-        c = c + t.c @ x
+        c = c + vv(t.c, x)
     return c
 
 
@@ -160,11 +161,11 @@ def reduced_cost(
     the regularisation apart, for the certificate."""
     if P is None:
         Q = regularize(H, opts)
-        return Q, H @ x_base + g, Q - H
-    PHP = P @ H @ P
-    PEP = P @ (regularize(PHP, opts) - PHP) @ P
+        return Q, mv(H, x_base) + g, Q - H
+    PHP = mm(mm(P, H), P)
+    PEP = mm(mm(P, regularize(PHP, opts) - PHP), P)
     mu = 1.0 + jnp.trace(H) / n
-    return PHP + PEP + mu * (jnp.eye(n, dtype=H.dtype) - P), P @ (H @ x_base + g), PEP
+    return PHP + PEP + mu * (jnp.eye(n, dtype=H.dtype) - P), mv(P, mv(H, x_base) + g), PEP
 
 
 def reduced_rows(G_x: jax.Array, h_x: jax.Array, P: jax.Array | None, x_base: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -173,10 +174,10 @@ def reduced_rows(G_x: jax.Array, h_x: jax.Array, P: jax.Array | None, x_base: ja
     that the null space holds constant to rounding (``‖G_i P‖ ≤ √eps``, as
     :func:`posed_rows` decides) is ``0 u ≤ 1``; the answer is checked against
     it in ``x``."""
-    h = h_x - G_x @ x_base
+    h = h_x - mv(G_x, x_base)
     if P is None:
         return G_x, h
-    G = G_x @ P
+    G = mm(G_x, P)
     held = jnp.sqrt(jnp.sum(G * G, axis=1)) <= jnp.sqrt(jnp.finfo(G.dtype).eps)
     return jnp.where(held[:, None], 0.0, G), jnp.where(held, 1.0, h)
 
@@ -191,8 +192,8 @@ def posed_rows(
     any other. A row that the null space holds constant to rounding
     (``‖G_i P‖ ≤ √eps``) is ``0 w ≤ 1``. Returns ``(G, h, scale)``: a
     multiplier ``z`` of the scaled row is ``scale · z`` of the row as given."""
-    h = h_x - G_x @ x_base
-    G = G_x if P is None else G_x @ P
+    h = h_x - mv(G_x, x_base)
+    G = G_x if P is None else mm(G_x, P)
     norm = jax.lax.stop_gradient(jnp.sqrt(jnp.sum(G * G, axis=1)))
     keep = norm > jnp.sqrt(jnp.finfo(G.dtype).eps)
     scale = jnp.where(keep, 1.0 / jnp.where(keep, norm, 1.0), 0.0)
@@ -200,7 +201,7 @@ def posed_rows(
     if P is not None:
         # projected again: the rounding of P, which the scaling magnified for a
         # short row, would otherwise leave the row a component across null(P)
-        G = G @ P
+        G = mm(G, P)
     return G, jnp.where(keep, h * scale, 1.0), scale
 
 
@@ -231,7 +232,7 @@ def _certify(opts: SolverOptions, posed: _Posed, lv, sigma, x_E, x, z):
     bound of :func:`qpjax.solver.certificate.gap_bound`."""
     w = x - x_E
     z = jnp.maximum(z, 0.0)
-    slack = posed.h - posed.G @ w
+    slack = posed.h - mv(posed.G, w)
     sol = QPSolution(w, slack, z, jnp.zeros((0,), w.dtype))
     empty_C, empty_d = jnp.zeros((0, w.shape[0]), w.dtype), jnp.zeros((0,), w.dtype)
     residual = kkt_residual(posed.Q, posed.q, posed.G, posed.h, empty_C, empty_d, sol)
@@ -291,9 +292,9 @@ def solve_level_nullspace(
     idle = jnp.all(H == 0) & jnp.all(g == 0)
     E = stack([e.C for e in glob_eq] + list(task_rows) + [e.C for e in lv.equalities], n, dtype)
     rhs = cat(
-        [e.d - e.C @ x_prev for e in glob_eq]
+        [e.d - mv(e.C, x_prev) for e in glob_eq]
         + [jnp.zeros(A.shape[0], dtype) for A in task_rows]
-        + [e.d - e.C @ x_prev for e in lv.equalities],
+        + [e.d - mv(e.C, x_prev) for e in lv.equalities],
         dtype,
     )
     E, rhs, _ = unit_rows(E, rhs)
@@ -301,9 +302,9 @@ def solve_level_nullspace(
         P_E, x_E, eq_res = None, x_prev, jnp.zeros((), dtype)
     else:
         pinv, P_E = nullspace.decompose(E, opts.rank_tolerance)
-        delta = pinv @ rhs
+        delta = mv(pinv, rhs)
         x_E = x_prev + delta
-        eq_res = jnp.max(jnp.abs(E @ delta - rhs) / (1.0 + jnp.abs(rhs)))
+        eq_res = jnp.max(jnp.abs(mv(E, delta) - rhs) / (1.0 + jnp.abs(rhs)))
     ineq = list(glob_ineq) + list(lv.inequalities)
     G_x = stack([t.G for t in ineq], n, dtype)
     h_x = cat([t.h for t in ineq], dtype)
@@ -312,23 +313,23 @@ def solve_level_nullspace(
         # tolerance: the levels below cannot undo what it achieved
         p_glob = sum(t.h.shape[0] for t in glob_ineq)
         h_glob = h_x[:p_glob]
-        met = h_glob + jax.lax.stop_gradient(jnp.maximum(G_x[:p_glob] @ x_prev - h_glob, 0.0))
+        met = h_glob + jax.lax.stop_gradient(jnp.maximum(mv(G_x[:p_glob], x_prev) - h_glob, 0.0))
         h_x = jnp.concatenate([met, h_x[p_glob:]])
 
     # 1. the interior point on the problem with the held rows
     P, x_b = P_E, x_E
     if held is not None:
         rows, idx, chosen = held
-        K = rows if P_E is None else rows @ P_E
-        K, t, k_scale = unit_rows(K, rows @ (x_prev - x_E))
+        K = rows if P_E is None else mm(rows, P_E)
+        K, t, k_scale = unit_rows(K, mv(rows, x_prev - x_E))
         pinv_K, P_K = nullspace.decompose(K, opts.rank_tolerance)
         P = P_K if P_E is None else P_E + P_K - jnp.eye(n, dtype=dtype)
-        x_b = x_E + pinv_K @ t
+        x_b = x_E + mv(pinv_K, t)
     Q_F, q_F, _ = reduced_cost(H, g, P, x_b, opts, n)
     Q_F, q_F, sigma = normalize_cost(Q_F, q_F)
     G_F, h_F = reduced_rows(G_x, h_x, P, x_b)
     sol = _solve_qp(opts, Q_F, q_F, G_F, h_F, jnp.zeros((0, n), dtype), jnp.zeros((0,), dtype))
-    x_ipm = x_b + (sol.x if P is None else P @ sol.x)
+    x_ipm = x_b + (sol.x if P is None else mv(P, sol.x))
 
     # the problem as posed, in w = x − x_E
     Q_E, q_E, R_E = reduced_cost(H, g, P_E, x_E, opts, n)
@@ -344,11 +345,11 @@ def solve_level_nullspace(
     # by least squares on the stationarity the held rows absorbed
     z_ipm = sol.z  # in the rows' given (unit max-norm) units
     if held is not None:
-        v = jax.lax.stop_gradient(Q_E @ (x_ipm - x_E) + q_E + G_E.T @ to_posed(sol.z))
+        v = jax.lax.stop_gradient(mv(Q_E, x_ipm - x_E) + q_E + mtv(G_E, to_posed(sol.z)))
         Kc, pinv_Kc = jax.lax.stop_gradient(K), jax.lax.stop_gradient(pinv_K)
-        z_held = -(pinv_Kc.T @ v)
-        N = jnp.eye(Kc.shape[0], dtype=dtype) - Kc @ pinv_Kc  # null directions of dependent held rows
-        z_held = active_set.nonnegative_shift(z_held, N @ chosen, chosen > 0, Kc)
+        z_held = -mtv(pinv_Kc, v)
+        N = jnp.eye(Kc.shape[0], dtype=dtype) - mm(Kc, pinv_Kc)  # null directions of dependent held rows
+        z_held = active_set.nonnegative_shift(z_held, mv(N, chosen), chosen > 0, Kc)
         z_ipm = z_ipm.at[idx].add(z_held * k_scale * chosen)
     z_ipm = to_posed(z_ipm)
     tiny = 1e2 * jnp.finfo(dtype).eps
@@ -389,7 +390,7 @@ def solve_level_nullspace(
         residual = jnp.where(idle, 0.0, residual)
         gap = jnp.where(idle, 0.0, gap)
     residual = jnp.maximum(residual, eq_res)
-    slack = jax.lax.stop_gradient(h_x - G_x @ x)
+    slack = jax.lax.stop_gradient(h_x - mv(G_x, x))
     return LevelResult(x, residual, gap, valid, jax.lax.stop_gradient(z * s_E), slack, use_ref)
 
 
@@ -410,7 +411,7 @@ def solve_level_band(
     Q = regularize(H, opts)
     ineq = list(glob_ineq) + list(lv.inequalities)
     A_up = stack(list(task_rows), n, dtype)
-    target = A_up @ x_prev
+    target = mv(A_up, x_prev)
     band = jnp.full(target.shape, opts.band_width, dtype)
     G = stack([t.G for t in ineq] + [A_up, -A_up], n, dtype)
     h = cat([t.h for t in ineq] + [target + band, band - target], dtype)
@@ -427,5 +428,5 @@ def solve_level_band(
         gap = jnp.zeros((), dtype)
     p = len(ineq) and sum(t.h.shape[0] for t in ineq)
     return LevelResult(
-        sol.x, residual, gap, valid, sol.z[:p], jax.lax.stop_gradient(h[:p] - G[:p] @ sol.x), jnp.bool_(False)
+        sol.x, residual, gap, valid, sol.z[:p], jax.lax.stop_gradient(h[:p] - mv(G[:p], sol.x)), jnp.bool_(False)
     )

@@ -1,7 +1,15 @@
 """The small dense linear algebra of the level solves and the controllers:
-Cholesky factor and solve unrolled over the static size (no LAPACK / cuSOLVER
-call: batched calls of those on 7 × 7 matrices cost more in dispatch than in
-arithmetic), and the full-precision context for matrix products on GPUs."""
+products of small matrices as fused multiply-and-sum, Cholesky factor and
+solve unrolled over the static size (no LAPACK / cuSOLVER call: batched calls
+of those on 7 × 7 matrices cost more in dispatch than in arithmetic), and the
+full-precision context for matrix products on GPUs.
+
+Products: under ``vmap`` a ``dot`` of per-problem matrices is a batched
+``dot_general``, which XLA's CPU backend runs as one small matrix–vector call
+per problem (and compiles as a kernel of its own); :func:`mv`, :func:`mtv`
+and :func:`mm` are the same sums as elementwise products and one reduction,
+which XLA fuses with their neighbours (``benchmarks/compile_times.py``,
+``benchmarks/peers.py``)."""
 
 import functools
 from collections.abc import Callable
@@ -9,6 +17,26 @@ from typing import Any, TypeVar
 
 import jax
 import jax.numpy as jnp
+
+
+def mv(A: jax.Array, x: jax.Array) -> jax.Array:
+    """``A x`` for ``A (m, n)``, ``x (n,)``."""
+    return jnp.sum(A * x[None, :], axis=1)
+
+
+def mtv(A: jax.Array, y: jax.Array) -> jax.Array:
+    """``Aᵀ y`` for ``A (m, n)``, ``y (m,)``."""
+    return jnp.sum(A * y[:, None], axis=0)
+
+
+def mm(A: jax.Array, B: jax.Array) -> jax.Array:
+    """``A B`` for ``A (m, k)``, ``B (k, n)``."""
+    return jnp.sum(A[:, :, None] * B[None, :, :], axis=1)
+
+
+def vv(a: jax.Array, b: jax.Array) -> jax.Array:
+    """``aᵀ b`` for two ``(n,)`` vectors."""
+    return jnp.sum(a * b)
 
 
 def _dot(a, b):

@@ -33,6 +33,7 @@ import qpax
 from qpax.explicit.pdip import factorize_kkt, solve_kkt_rhs
 
 from qpjax.solver import ipm, linalg, nullspace
+from qpjax.solver.linalg import mm, mtv, mv, vv
 
 
 class QPSolution(NamedTuple):
@@ -72,7 +73,7 @@ def _kkt_solve(Q, q, C, d, proximal):  # no inequalities: (Q, q, C, d) of (Q, q,
         L = linalg.cholesky(linalg.add_diagonal(Q, proximal))
         x = linalg.cho_solve(L, -q)
         for _ in range(2):
-            x = x - linalg.cho_solve(L, Q @ x + q)
+            x = x - linalg.cho_solve(L, mv(Q, x) + q)
         return QPSolution(x, empty, empty, empty)
     Q = linalg.add_diagonal(Q, proximal)
     K = jnp.block([[Q, C.T], [C, jnp.zeros((m, m), Q.dtype)]])
@@ -172,9 +173,9 @@ def _active_set_adjoint(Q, G, s, z, g, rank_tolerance):
     G_a = G[idx] * chosen[:, None]
     pinv, P = nullspace.decompose(G_a, rank_tolerance)
     c = 1.0 + jnp.trace(Q) / n
-    L = linalg.cholesky(P @ Q @ P + c * (jnp.eye(n, dtype=Q.dtype) - P))
-    dx = -P @ linalg.cho_solve(L, P @ g)
-    dlam_a = -(pinv.T @ (g + Q @ dx)) * chosen
+    L = linalg.cholesky(mm(mm(P, Q), P) + c * (jnp.eye(n, dtype=Q.dtype) - P))
+    dx = -mv(P, linalg.cho_solve(L, mv(P, g)))
+    dlam_a = -mtv(pinv, g + mv(Q, dx)) * chosen
     dlam_t = jnp.zeros((p,), Q.dtype).at[idx].add(dlam_a)
     return dx, dlam_t, jnp.where(active, z, 0.0)
 
@@ -223,7 +224,7 @@ def _solve_ipm_bwd(iterations, tolerance, kappa, rank_tolerance, kernel, res, co
     else:
         w, L = ipm.kkt_factor(Q, G, sr, zr)
         dx = linalg.cho_solve(L, -cotangent.x)
-        dlam_t = w * (G @ dx)
+        dlam_t = w * mv(G, dx)
     dQ = 0.5 * (jnp.outer(dx, xr) + jnp.outer(xr, dx))
     dG = jnp.outer(dlam_t, xr) + jnp.outer(zr, dx)
     clean = lambda a: jnp.where(jnp.isfinite(a), a, 0.0)
@@ -288,14 +289,14 @@ def kkt_residual(
     x, s, z, y = sol
     inf = lambda v: jnp.max(v, initial=0.0)
     ax, az, ay = jnp.abs(x), jnp.abs(z), jnp.abs(y)
-    stat = Q @ x + q + G.T @ z + C.T @ y
-    stat_scale = 1.0 + jnp.abs(Q) @ ax + jnp.abs(q) + jnp.abs(G).T @ az + jnp.abs(C).T @ ay
+    stat = mv(Q, x) + q + mtv(G, z) + mtv(C, y)
+    stat_scale = 1.0 + mv(jnp.abs(Q), ax) + jnp.abs(q) + mtv(jnp.abs(G), az) + mtv(jnp.abs(C), ay)
     r_stat = inf(jnp.abs(stat) / stat_scale)
-    Gx = G @ x
-    r_ineq = inf(jnp.maximum(Gx - h, 0.0) / (1.0 + jnp.abs(h) + jnp.abs(G) @ ax))
-    r_eq = inf(jnp.abs(C @ x - d) / (1.0 + jnp.abs(d) + jnp.abs(C) @ ax))
+    Gx = mv(G, x)
+    r_ineq = inf(jnp.maximum(Gx - h, 0.0) / (1.0 + jnp.abs(h) + mv(jnp.abs(G), ax)))
+    r_eq = inf(jnp.abs(mv(C, x) - d) / (1.0 + jnp.abs(d) + mv(jnp.abs(C), ax)))
     slack = jnp.maximum(h - Gx, 0.0)
-    objective = 1.0 + jnp.abs(x @ (Q @ x)) + jnp.abs(q @ x)
+    objective = 1.0 + jnp.abs(vv(x, mv(Q, x))) + jnp.abs(vv(q, x))
     r_comp = inf(jnp.maximum(z, 0.0) * slack) / objective
     return jnp.max(jnp.stack([r_stat, r_ineq, r_eq, r_comp]))
 
@@ -303,7 +304,7 @@ def kkt_residual(
 def row_violation(G: jax.Array, h: jax.Array, x: jax.Array) -> jax.Array:
     """Largest relative violation ``max(G_i x − h_i, 0) / (1 + |h_i| + (|G||x|)_i)``
     of the rows ``G x ≤ h`` (0 for no rows)."""
-    return jnp.max(jnp.maximum(G @ x - h, 0.0) / (1.0 + jnp.abs(h) + jnp.abs(G) @ jnp.abs(x)), initial=0.0)
+    return jnp.max(jnp.maximum(mv(G, x) - h, 0.0) / (1.0 + jnp.abs(h) + mv(jnp.abs(G), jnp.abs(x))), initial=0.0)
 
 
 def duality_gap(
@@ -340,12 +341,12 @@ def duality_gap(
     points of one QP are judged with one factorisation)."""
     x = sol.x
     L = linalg.cholesky(Q) if factor is None else factor
-    slack = h - G @ x
+    slack = h - mv(G, x)
 
     def gap(z):
-        r = Q @ x + q + G.T @ z
-        return z @ slack + 0.5 * (r @ linalg.cho_solve(L, r))
+        r = mv(Q, x) + q + mtv(G, z)
+        return vv(z, slack) + 0.5 * vv(r, linalg.cho_solve(L, r))
 
     z = jnp.maximum(sol.z, 0.0)
-    pull = proximal**2 * (x @ linalg.cho_solve(L, x))
+    pull = proximal**2 * vv(x, linalg.cho_solve(L, x))
     return jnp.minimum(gap(z), gap(jnp.where(z >= sol.s, z, 0.0))) + pull
