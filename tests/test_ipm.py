@@ -159,6 +159,25 @@ def test_small_linear_algebra_matches_numpy(n):
     np.testing.assert_allclose(y, scipy.linalg.solve_triangular(R, b), rtol=1e-10, atol=1e-12)
 
 
+def test_fused_products_match_numpy_under_vmap():
+    """``linalg.mv``, ``mtv``, ``mm``, ``vv`` of per-problem matrices, batched as the
+    controllers batch them, against numpy's products problem by problem."""
+    rng = np.random.default_rng(0)
+    A, B = rng.normal(size=(5, 4, 7)), rng.normal(size=(5, 7, 3))
+    x, y, z = rng.normal(size=(5, 7)), rng.normal(size=(5, 4)), rng.normal(size=(5, 7))
+    prods = jax.jit(
+        jax.vmap(lambda A, B, x, y, z: (linalg.mv(A, x), linalg.mtv(A, y), linalg.mm(A, B), linalg.vv(x, z)))
+    )(A, B, x, y, z)
+    expected = (
+        np.einsum("bij,bj->bi", A, x),
+        np.einsum("bij,bi->bj", A, y),
+        np.einsum("bij,bjk->bik", A, B),
+        np.einsum("bi,bi->b", x, z),
+    )
+    for got, want in zip(prods, expected):
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
 def test_duality_gap_bounds_the_cost_error_against_clarabel():
     """``qp.duality_gap`` at a feasible point is at least its cost above
     Clarabel's optimum for any dual, equal to it at Clarabel's dual (where
