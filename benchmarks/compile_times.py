@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from benchmarks.common import environment, markdown_table, save
+from benchmarks.common import environment, markdown_table, save, time_jax
 from qpjax.scenarios import panda_controller, panda_inputs
 from qpjax.solver import nullspace
 
@@ -94,23 +94,12 @@ def timed_compile(fn, *args):
     return row, traced, lowered, compiled
 
 
-def run_seconds(compiled, *args, repeats: int = 5) -> float:
-    """Median seconds of a call of ``compiled(*args)`` (after one warm-up call)."""
-    jax.block_until_ready(compiled(*args))
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        jax.block_until_ready(compiled(*args))
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
-
-
 def lower_and_compile(fn, *args, batch: int = 1, breakdown: bool = False) -> dict:
     """Seconds to trace, lower and compile a fresh ``jax.jit(fn)`` and µs per
     environment of a call (``batch`` of them); with ``breakdown``, also to
     compile it at XLA backend optimisation level 0."""
     row, traced, lowered, compiled = timed_compile(fn, *args)
-    row["run_us_per_env"] = run_seconds(compiled, *args) / batch * 1e6
+    row["run_us_per_env"] = time_jax(compiled, *args, repeats=5)[1] / batch * 1e6
     if breakdown:
         row["by_source"] = dict(sorted(equations_by_source(traced.jaxpr.jaxpr).items(), key=lambda kv: -kv[1]))
         t = time.perf_counter()

@@ -37,7 +37,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
-from qpjax.solver.linalg import back_substitute, mm
+from qpjax.solver.linalg import back_substitute, mm, mtv, mv
 
 
 def _orthonormal_rows(F: jax.Array, rtol: float) -> tuple[jax.Array, jax.Array]:
@@ -62,8 +62,8 @@ def _orthonormal_rows(F: jax.Array, rtol: float) -> tuple[jax.Array, jax.Array]:
         v = jax.lax.dynamic_index_in_dim(F, i, keepdims=False)
         c = jnp.zeros((r,), dtype)
         for _ in range(2):  # "twice is enough" (Kahan–Parlett) for orthogonality in float32
-            ci = jnp.sum(Q * v[None, :], axis=1)
-            v = v - jnp.sum(Q * ci[:, None], axis=0)
+            ci = mv(Q, v)
+            v = v - mtv(Q, ci)
             c = c + ci
         norm = jnp.sqrt(jnp.sum(v * v))
         keep = norm > threshold
