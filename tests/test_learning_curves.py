@@ -193,3 +193,29 @@ def test_env_state_is_envstate_and_state_is_its_deprecated_name():
         with pytest.warns(DeprecationWarning, match="EnvState"):
             assert module.State is qpjax.envs.EnvState
     assert "State" not in qpjax.envs.__all__ and "EnvState" in qpjax.envs.__all__
+
+
+def test_results_of_one_process_per_seed_merge_into_one_file(tmp_path):
+    """``benchmarks.merge_runs``: every (label, seed) once, the last input's where
+    two give it, the runs already in the output kept, the summary over them all."""
+    import json
+
+    from benchmarks.merge_runs import main
+
+    def result(path, *runs):
+        env = {"device": "cpu:cpu", "cpu_count": 16}
+        path.write_text(json.dumps({"environment": env, "summary": {}, "runs": [read_off(r) for r in runs]}))
+        return str(path)
+
+    out = tmp_path / "merged.json"
+    result(out, run((0.0, 0.2), label="old", seed=0), run((0.0, 0.3), label="a", seed=1))
+    a0 = result(tmp_path / "a0.json", run((0.0, 1.0, 1.0), label="a", seed=0))
+    a1 = result(tmp_path / "a1.json", run((0.0, 0.5, 0.95), label="a", seed=1))
+    a0_again = result(tmp_path / "a0b.json", run((0.0, 0.0, 0.92), label="a", seed=0))
+    assert main([str(out), a0, a1, a0_again]) == 0
+    merged = json.loads(out.read_text())
+    assert [(r["label"], r["seed"]) for r in merged["runs"]] == [("a", 0), ("a", 1), ("old", 0)]
+    assert [r["steps_to_90"] for r in merged["runs"][:2]] == [200, 200]  # seed 0 from the last file, seed 1 replaced
+    assert merged["summary"]["a"]["seeds"] == [0, 1] and merged["summary"]["old"]["not_reached"] == 1
+    assert merged["environment"]["processes"] == 3
+    assert (tmp_path / "merged.png").exists()

@@ -13,6 +13,8 @@
 #   tools/gpu_suite.sh compile    # compile and run time of the 1- to 3-level Panda controllers beside mjx.step, batch 16384
 #   tools/gpu_suite.sh kernel     # the Pallas level kernel beside the XLA path (controllers, mjx.step, grad,
 #                                 # batches 1024 ... 262144), then both paths' kernel profiles at 16384
+#   tools/gpu_suite.sh seeds      # SHAC on arm3 on the host's CPU cores (not the GPU): one process per
+#                                 # (setting, seed); merged into shac_arm3-host_cpu.{json,png}
 #
 # The GPU machine has no network: tools/pack_gpu_site.sh packs what the
 # runs need into .gsite/ (carry it; the script's header has the unpack line).
@@ -81,7 +83,39 @@ case "$1" in
         --out benchmarks/results
     done
     ;;
-  *) echo "usage: $0 profile|bench|minkwarp|ppo|shac|envs|compile|kernel" >&2; exit 2 ;;
+  seeds)
+    # SEED_RUNS: num_envs:iterations:tag[:actor learning rate], horizon 25, rates decaying linearly. The first
+    # seed of each setting compiles (its program goes to the shared persistent cache); the other seeds start
+    # once it trains, and load that program instead of compiling it again.
+    # Every process stops by SEEDS_WALL seconds from the start (its results are saved at every evaluation).
+    export QPJAX_CACHE_DIR=/tmp/seeds/cache JAX_PLATFORMS=cpu XLA_FLAGS="--xla_cpu_multi_thread_eigen=false"
+    deadline=$((SECONDS + ${SEEDS_WALL:-520}))
+    train() {  # train SPEC SEED
+      IFS=: read -r n iterations tag lr <<< "$1"
+      echo "== shac arm3 $tag seed $2 $(date +%T)" | tee -a "$log"
+      timeout "$((deadline - SECONDS))" python3 -m benchmarks apg --trainer shac --variant arm3-twist-diff-bonus \
+        --name arm3-host --num-envs "$n" --horizon 25 --iterations "$iterations" --learning-rate-decay linear \
+        --num-evals 21 --tag "$tag" ${lr:+--learning-rate "$lr"} --seeds "$2" --out "/tmp/seeds/$tag-$2" \
+        > "$out/seeds_$tag-$2.txt" 2>&1 &
+    }
+    runs=${SEED_RUNS:-8:1000:8envs-decay}
+    seeds=(${SEEDS:-0 1 2 3 4})
+    for spec in $runs; do train "$spec" "${seeds[0]}"; done
+    for _ in $(seq 60); do  # until every first seed has trained to its second evaluation (at most 5 minutes)
+      sleep 5
+      ready=1
+      for spec in $runs; do
+        IFS=: read -r _ _ tag _ <<< "$spec"
+        grep -Eq " [1-9][0-9]*/[0-9]+ \[" "$out/seeds_$tag-${seeds[0]}.txt" 2>/dev/null || ready=0
+      done
+      [ "$ready" = 1 ] && break
+    done
+    for spec in $runs; do for seed in "${seeds[@]:1}"; do train "$spec" "$seed"; done; done
+    wait
+    python3 -m benchmarks.merge_runs "$out/shac_arm3-host_cpu.json" /tmp/seeds/*/shac_arm3-host_cpu.json \
+      --title "SHAC through the QP layer, arm3, one process per seed (host CPU)" 2>&1 | tee -a "$log"
+    ;;
+  *) echo "usage: $0 profile|bench|minkwarp|ppo|shac|envs|compile|kernel|seeds" >&2; exit 2 ;;
 esac
 tar czf "$out/results_$1.tgz" benchmarks/results/*gpu* 2>/dev/null
 ls -la "$out"

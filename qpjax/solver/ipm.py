@@ -115,13 +115,9 @@ def _floor(v):
 INIT_BOUND = 1e3
 
 
-def initialize(Q: jax.Array, q: jax.Array, G: jax.Array, h: jax.Array) -> IPMState:
-    """CVXOPT's start: ``x`` minimises ``½xᵀQx + qᵀx + ½|Gx − h_c|²`` with
-    ``h_c = clip(h, ±INIT_BOUND)``, then the residual ``Gx − h`` (``Gx − h_c``
-    for ``z``) shifted into the positive orthant for ``s`` and ``z``."""
-    h_c = jnp.clip(h, -INIT_BOUND, INIT_BOUND)
-    L = cholesky(Q + jnp.sum(G[:, :, None] * G[:, None, :], axis=0))
-    x = cho_solve(L, -q + mtv(G, h_c))
+def _start(G: jax.Array, h: jax.Array, h_c: jax.Array, x: jax.Array) -> IPMState:
+    """CVXOPT's shift of the start's residual ``Gx − h`` (``Gx − h_c`` for ``z``)
+    into the positive orthant: ``s`` and ``z``."""
     r = mv(G, x) - h
     shift_s = jnp.max(r)  # = −min(−r)
     s = jnp.where(shift_s < 0, -r, -r + 1.0 + shift_s)
@@ -131,15 +127,22 @@ def initialize(Q: jax.Array, q: jax.Array, G: jax.Array, h: jax.Array) -> IPMSta
     return IPMState(x, _keep_positive(s), _keep_positive(z))
 
 
-def _step(Q, q, G, h, state: IPMState) -> IPMState:
+def _step(Q, q, G, h, h_c, state: IPMState, start: jax.Array | bool = False) -> IPMState:
+    """One predictor-corrector step from ``state``; with ``start`` (traced), from
+    the placeholder ``x = 0, s = z = 1`` instead, the start of :func:`solve`: its
+    factor is then the start's ``Q + GᵀG`` (``w = 1``) and its predictor's
+    right-hand side the start's ``−q + Gᵀh_c``, so that one traced factorisation
+    serves both."""
     x, s, z = state
     s, z = _floor(s), _floor(z)
     p = s.shape[0]
     r_x = mv(Q, x) + q + mtv(G, z)
     r_z = mv(G, x) + s - h
     w, L = kkt_factor(Q, G, s, z)
-    # predictor (affine scaling)
-    dx_a, ds_a, dz_a = reduced_solve(G, s, z, w, L, r_x, s * z, r_z)
+    # predictor (affine scaling): dx_a = H⁻¹(−r_x + Gᵀ((s∘z − z∘r_z)/s))
+    dx_a = cho_solve(L, -jnp.where(start, q, r_x) + mtv(G, jnp.where(start, h_c, (s * z - z * r_z) / s)))
+    ds_a = -r_z - mv(G, dx_a)
+    dz_a = -(s * z + z * ds_a) / s
     alpha_a = jnp.minimum(_max_step(s, ds_a), _max_step(z, dz_a))
     sz = jnp.sum(s * z)
     mu = sz / p
@@ -151,7 +154,10 @@ def _step(Q, q, G, h, state: IPMState) -> IPMState:
     dx, ds, dz = reduced_solve(G, s, z, w, L, r_x, s * z + ds_a * dz_a - sigma * mu, r_z)
     eta = jnp.where(mu < 1e-2, 0.99, STEP_FRACTION)  # the last steps as long as they can be
     alpha = eta * jnp.minimum(_max_step(s, ds), _max_step(z, dz))
-    return IPMState(x + alpha * dx, _keep_positive(s + alpha * ds), _keep_positive(z + alpha * dz))
+    stepped = IPMState(x + alpha * dx, _keep_positive(s + alpha * ds), _keep_positive(z + alpha * dz))
+    if start is False:
+        return stepped
+    return jax.tree.map(lambda a, b: jnp.where(start, a, b), _start(G, h, h_c, dx_a), stepped)
 
 
 def residual(Q: jax.Array, q: jax.Array, G: jax.Array, h: jax.Array, state: IPMState) -> jax.Array:
@@ -165,35 +171,46 @@ def residual(Q: jax.Array, q: jax.Array, G: jax.Array, h: jax.Array, state: IPMS
 def solve(
     Q: jax.Array, q: jax.Array, G: jax.Array, h: jax.Array, iterations: int, tolerance: float | None = None
 ) -> IPMState:
-    """Predictor-corrector steps from :func:`initialize`.
+    """Predictor-corrector steps from CVXOPT's start.
+
+    The start: ``x`` minimises ``½xᵀQx + qᵀx + ½|Gx − h_c|²`` with
+    ``h_c = clip(h, ±INIT_BOUND)``, then the residual ``Gx − h`` (``Gx − h_c``
+    for ``z``) shifted into the positive orthant for ``s`` and ``z``. It is the
+    loop's first pass (:func:`_step` with ``start``), so the loop body is the
+    only interior-point code traced.
 
     Args:
         Q: ``(n, n)`` positive definite, q: ``(n,)``, G: ``(p, n)``, h: ``(p,)``, ``p ≥ 1``.
         iterations: the exact number of steps (static) when ``tolerance`` is None
-            (the iterate of least residual is returned), else the most.
+            (the iterate of least residual is returned, the start included), else the most.
         tolerance: stop once :func:`residual` is below it. Under ``vmap`` the loop
             then runs until the slowest problem stops (finished ones stay put).
     """
-    state = initialize(Q, q, G, h)
+    h_c = jnp.clip(h, -INIT_BOUND, INIT_BOUND)
+    dtype = jnp.result_type(Q)
+    n, p = G.shape[1], G.shape[0]
+    placeholder = IPMState(jnp.zeros((n,), dtype), jnp.ones((p,), dtype), jnp.ones((p,), dtype))
     if tolerance is None:
 
-        def body(_, carry):
+        def body(k, carry):
             st, best, best_r = carry
-            st = _step(Q, q, G, h, st)
+            st = _step(Q, q, G, h, h_c, st, k == 0)
             r = residual(Q, q, G, h, st)
-            better = r <= best_r  # NaN compares False: a NaN iterate never replaces a finite one
+            # NaN compares False: a NaN iterate never replaces a finite one (the start is kept whatever it is)
+            better = (r <= best_r) | (k == 0)
             best = jax.tree.map(lambda a, b: jnp.where(better, a, b), st, best)
+            r = jnp.where((k == 0) & ~jnp.isfinite(r), jnp.inf, r)
             return st, best, jnp.where(better, r, best_r)
 
-        r0 = residual(Q, q, G, h, state)
-        r0 = jnp.where(jnp.isfinite(r0), r0, jnp.inf)
-        return jax.lax.fori_loop(0, iterations, body, (state, state, r0))[1]
+        inf = jnp.full((), jnp.inf, dtype)
+        return jax.lax.fori_loop(0, iterations + 1, body, (placeholder, placeholder, inf))[1]
 
     def cond(carry):
         k, st = carry
-        return (k < iterations) & (residual(Q, q, G, h, st) > tolerance)
+        return (k == 0) | ((k <= iterations) & (residual(Q, q, G, h, st) > tolerance))
 
-    return jax.lax.while_loop(cond, lambda c: (c[0] + 1, _step(Q, q, G, h, c[1])), (0, state))[1]
+    step = lambda c: (c[0] + 1, _step(Q, q, G, h, h_c, c[1], c[0] == 0))
+    return jax.lax.while_loop(cond, step, (0, placeholder))[1]
 
 
 def centre(

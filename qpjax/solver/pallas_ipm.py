@@ -234,7 +234,7 @@ def _residual(lv: _Level, x, s, z):
 
 
 def _initialize(lv: _Level):
-    """:func:`qpjax.solver.ipm.initialize` per lane."""
+    """The start of :func:`qpjax.solver.ipm.solve` per lane."""
     h_c = _clip(lv.h, -INIT_BOUND, INIT_BOUND)
     x = _cho_solve(_cholesky(_hessian(lv, 1.0)), [-qi + gi for qi, gi in zip(lv.q, _gtv(lv.G, h_c))])
     Gx = _gx(lv.G, x)
