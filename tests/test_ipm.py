@@ -83,6 +83,22 @@ def test_tolerance_mode_stops_within_tolerance():
     np.testing.assert_allclose(st.x, ref, atol=2e-6)
 
 
+def test_tolerance_mode_returns_a_finite_iterate_on_infeasible_problems():
+    """float32, the stopping tolerance set: problems with contradicting rows
+    (x₀ ≤ −1 and −x₀ ≤ −1, infeasible by a rank-free argument) drive the iterates
+    to overflow; what is returned is finite there, as in the fixed-count mode, and
+    the feasible problems of the batch still meet the tolerance."""
+    Q, q, G, h = random_qps(6)
+    h = h.copy()
+    h[:3, 0], h[:3, N] = -1.0, -1.0  # rows e₀ and −e₀ of the box: x₀ ≤ −1 and x₀ ≥ 1
+    args = [jnp.asarray(a, jnp.float32) for a in (Q, q, G, h)]
+    for tol in (None, 1e-4):
+        st = jax.jit(jax.vmap(lambda *a, tol=tol: ipm.solve(*a, 40, tolerance=tol)))(*args)
+        assert all(np.all(np.isfinite(np.asarray(a))) for a in st), tol
+    res = np.asarray(jax.vmap(ipm.residual)(*args, st))
+    assert np.all(res[3:] <= 1e-4) and np.all(res[:3] > 1e-2)  # the infeasible ones are not met
+
+
 def test_gradient_matches_finite_differences():
     """∂/∂(Q, q, G, h) of a scalar of x, through the custom VJP (relaxed KKT point,
     κ = 1e-10 here so that the relaxation's smoothing is below the FD error)."""

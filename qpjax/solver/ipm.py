@@ -181,8 +181,9 @@ def solve(
 
     Args:
         Q: ``(n, n)`` positive definite, q: ``(n,)``, G: ``(p, n)``, h: ``(p,)``, ``p ≥ 1``.
-        iterations: the exact number of steps (static) when ``tolerance`` is None
-            (the iterate of least residual is returned, the start included), else the most.
+        iterations: the exact number of steps (static) when ``tolerance`` is None,
+            else the most. The iterate of least residual is returned, the start
+            included: a NaN iterate never replaces a finite one.
         tolerance: stop once :func:`residual` is below it. Under ``vmap`` the loop
             then runs until the slowest problem stops (finished ones stay put).
     """
@@ -190,27 +191,26 @@ def solve(
     dtype = jnp.result_type(Q)
     n, p = G.shape[1], G.shape[0]
     placeholder = IPMState(jnp.zeros((n,), dtype), jnp.ones((p,), dtype), jnp.ones((p,), dtype))
+
+    def body(k, carry):
+        st, best, best_r = carry
+        st = _step(Q, q, G, h, h_c, st, k == 0)
+        r = residual(Q, q, G, h, st)
+        # NaN compares False: a NaN iterate never replaces a finite one (the start is kept whatever it is)
+        better = (r <= best_r) | (k == 0)
+        best = jax.tree.map(lambda a, b: jnp.where(better, a, b), st, best)
+        r = jnp.where((k == 0) & ~jnp.isfinite(r), jnp.inf, r)
+        return st, best, jnp.where(better, r, best_r)
+
+    carry = (placeholder, placeholder, jnp.full((), jnp.inf, dtype))
     if tolerance is None:
+        return jax.lax.fori_loop(0, iterations + 1, body, carry)[1]
 
-        def body(k, carry):
-            st, best, best_r = carry
-            st = _step(Q, q, G, h, h_c, st, k == 0)
-            r = residual(Q, q, G, h, st)
-            # NaN compares False: a NaN iterate never replaces a finite one (the start is kept whatever it is)
-            better = (r <= best_r) | (k == 0)
-            best = jax.tree.map(lambda a, b: jnp.where(better, a, b), st, best)
-            r = jnp.where((k == 0) & ~jnp.isfinite(r), jnp.inf, r)
-            return st, best, jnp.where(better, r, best_r)
+    def cond(c):
+        k, (_, _, best_r) = c
+        return (k == 0) | ((k <= iterations) & (best_r > tolerance))
 
-        inf = jnp.full((), jnp.inf, dtype)
-        return jax.lax.fori_loop(0, iterations + 1, body, (placeholder, placeholder, inf))[1]
-
-    def cond(carry):
-        k, st = carry
-        return (k == 0) | ((k <= iterations) & (residual(Q, q, G, h, st) > tolerance))
-
-    step = lambda c: (c[0] + 1, _step(Q, q, G, h, h_c, c[1], c[0] == 0))
-    return jax.lax.while_loop(cond, step, (0, placeholder))[1]
+    return jax.lax.while_loop(cond, lambda c: (c[0] + 1, body(c[0], c[1])), (0, carry))[1][1]
 
 
 def centre(
