@@ -39,6 +39,12 @@ def parser() -> argparse.ArgumentParser:
         default="constant",
         help="SHAC: both learning rates constant, or falling linearly to zero over the iterations",
     )
+    ap.add_argument(
+        "--action-noise",
+        type=float,
+        default=0.0,
+        help="SHAC: σ of the Gaussian added to the actor's output before tanh in the training windows",
+    )
     ap.add_argument("--num-evals", type=int, default=11)
     ap.add_argument("--episode-seconds", type=float, default=None, help="default: the variant's small config")
     ap.add_argument(
@@ -90,7 +96,14 @@ def main(argv=None) -> int:
             record = apg.train(env_name, seed, **common, **lr)
         else:
             lr = {} if args.learning_rate is None else {"actor_learning_rate": args.learning_rate}
-            record = shac.train(env_name, seed, **common, **lr, learning_rate_decay=args.learning_rate_decay)
+            record = shac.train(
+                env_name,
+                seed,
+                **common,
+                **lr,
+                learning_rate_decay=args.learning_rate_decay,
+                action_noise=args.action_noise,
+            )
         records.append(read_off(record))
         write()
     print_summary(records)

@@ -99,8 +99,14 @@ def make_functions(
     critic_iterations: int,
     critic_minibatches: int,
     target_alpha: float,
+    action_noise: float = 0.0,
 ):
     """``(reset, iteration, evaluate)``, jitted (``evaluate((actor, stats), key)``).
+
+    ``action_noise`` σ > 0: the window's actions are ``tanh(MLP_θ(o) + σ ε)``,
+    ``ε ~ N(0, I)`` drawn afresh every step (the reparameterised exploration of
+    Xu et al.'s stochastic actor, σ fixed); the gradient flows through the
+    MLP's output. Evaluation takes the mean action ``tanh(MLP_θ(o))``.
 
     ``iteration(carry, key) -> (carry, info)``: one actor step and the critic's
     steps; ``carry = (actor, critic, target, actor_opt, critic_opt, stats,
@@ -111,16 +117,23 @@ def make_functions(
     restart = restarter(env, num_envs)
     discounts = gamma ** np.arange(horizon)
 
-    def window(actor, target, stats, state):
-        def body(carry, _):
+    def act(actor, obs, key):
+        if action_noise == 0.0:
+            return policy(actor, obs)
+        eps = jax.random.normal(key, (num_envs, env.action_size), obs.dtype)
+        return jnp.tanh(mlp(actor, obs) + action_noise * eps)
+
+    def window(actor, target, stats, state, key):
+        def body(carry, k):
             s, alive = carry
-            s = step(s, policy(actor, normalize(stats, s.obs)))
+            s = step(s, act(actor, normalize(stats, s.obs), k))
             ended = episode_ended(s, episode_steps)
             steps = violation_metrics(s.metrics)
             return (s, alive * (1.0 - ended)), (s.reward * alive, s.obs, ended, alive, jax.lax.stop_gradient(steps))
 
         alive0 = jnp.ones(num_envs, state.reward.dtype)
-        (state, alive), (rewards, obs, ended, alive_t, steps) = jax.lax.scan(body, (state, alive0), None, horizon)
+        keys = jax.random.split(key, horizon)
+        (state, alive), (rewards, obs, ended, alive_t, steps) = jax.lax.scan(body, (state, alive0), keys)
         tail = value(target, normalize(stats, state.obs)) * alive
         ret = jnp.sum(jnp.asarray(discounts, rewards.dtype)[:, None] * rewards, axis=0) + gamma**horizon * tail
         loss = -jnp.mean(ret) / horizon
@@ -134,10 +147,11 @@ def make_functions(
     def iteration(carry, key):
         actor, critic, target, actor_opt, critic_opt, stats, state = carry
         k_reset, k_perm = jax.random.split(key)
+        k_noise = jax.random.fold_in(key, 1)  # (apart, so that σ = 0 draws the streams it always drew)
         state = jax.lax.stop_gradient(restart(state, k_reset))
         start_obs = state.obs
         (loss, (state, rewards, obs, ended, alive, steps)), grad = jax.value_and_grad(window, has_aux=True)(
-            actor, target, stats, state
+            actor, target, stats, state, k_noise
         )
         finite = jnp.all(jnp.array([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grad)]))
         grad = jax.tree.map(lambda g: jnp.where(finite, g, 0.0), grad)  # a non-finite window is skipped
@@ -219,6 +233,7 @@ def train(
     hidden: tuple[int, ...] = (64, 64),
     max_grad_norm: float = 1.0,
     learning_rate_decay: str = "constant",
+    action_noise: float = 0.0,
     num_eval_envs: int = 64,
     num_evals: int = 11,
     progress: bool = True,
@@ -229,7 +244,8 @@ def train(
 
     ``num_evals`` evaluations, evenly spaced over the ``iterations`` (the first
     before any update, the last after the last); ``on_eval`` is called after every
-    one with the record so far. ``learning_rate_decay``: :func:`optimizers`.
+    one with the record so far. ``learning_rate_decay``: :func:`optimizers`;
+    ``action_noise``: :func:`make_functions`.
 
     Returns:
         A record like :func:`qpjax.envs.apg.train`'s (``trainer`` ``"shac"``, the
@@ -267,6 +283,7 @@ def train(
         critic_iterations,
         critic_minibatches,
         target_alpha,
+        action_noise,
     )
     state = reset(k_reset)
     stats = update_normalizer(init_normalizer(obs_size, state.obs.dtype), state.obs)
@@ -291,6 +308,7 @@ def train(
         "hidden": list(hidden),
         "max_grad_norm": max_grad_norm,
         "learning_rate_decay": learning_rate_decay,
+        "action_noise": action_noise,
     }
     return run_training(
         trainer="shac",

@@ -84,18 +84,20 @@ case "$1" in
     done
     ;;
   seeds)
-    # SEED_RUNS: num_envs:iterations:tag[:actor learning rate], horizon 25, rates decaying linearly. The first
+    # SEED_RUNS: num_envs:iterations:tag[:actor learning rate[:action noise σ]], horizon 25, rates decaying
+    # linearly (an empty field: the trainer's default). The first
     # seed of each setting compiles (its program goes to the shared persistent cache); the other seeds start
     # once it trains, and load that program instead of compiling it again.
     # Every process stops by SEEDS_WALL seconds from the start (its results are saved at every evaluation).
     export QPJAX_CACHE_DIR=/tmp/seeds/cache JAX_PLATFORMS=cpu XLA_FLAGS="--xla_cpu_multi_thread_eigen=false"
     deadline=$((SECONDS + ${SEEDS_WALL:-520}))
     train() {  # train SPEC SEED
-      IFS=: read -r n iterations tag lr <<< "$1"
+      IFS=: read -r n iterations tag lr noise <<< "$1"
       echo "== shac arm3 $tag seed $2 $(date +%T)" | tee -a "$log"
       timeout "$((deadline - SECONDS))" python3 -m benchmarks apg --trainer shac --variant arm3-twist-diff-bonus \
         --name arm3-host --num-envs "$n" --horizon 25 --iterations "$iterations" --learning-rate-decay linear \
-        --num-evals 21 --tag "$tag" ${lr:+--learning-rate "$lr"} --seeds "$2" --out "/tmp/seeds/$tag-$2" \
+        --num-evals 21 --tag "$tag" ${lr:+--learning-rate "$lr"} ${noise:+--action-noise "$noise"} --seeds "$2" \
+        --out "/tmp/seeds/$tag-$2" \
         > "$out/seeds_$tag-$2.txt" 2>&1 &
     }
     runs=${SEED_RUNS:-8:1000:8envs-decay}
@@ -105,7 +107,7 @@ case "$1" in
       sleep 5
       ready=1
       for spec in $runs; do
-        IFS=: read -r _ _ tag _ <<< "$spec"
+        IFS=: read -r _ _ tag _ _ <<< "$spec"
         grep -Eq " [1-9][0-9]*/[0-9]+ \[" "$out/seeds_$tag-${seeds[0]}.txt" 2>/dev/null || ready=0
       done
       [ "$ready" = 1 ] && break
