@@ -68,6 +68,11 @@ SUITES = {
     ),
     "ppo": ("benchmarks.train_ppo", "ppo_<name>_<config>", "PPO (brax) through the action layer and on raw actions"),
     "apg": ("benchmarks.train_apg", "<apg|shac>_<name>", "first-order training (APG, SHAC) through the layer"),
+    "window-gradient": (
+        "benchmarks.window_gradient",
+        "window_gradient",
+        "the return's gradient along a first-order trainer's window on the arm: spikes, joint ranges",
+    ),
     "plot": ("benchmarks.plot", "peers", "log-log plots of the peers results"),
 }
 
