@@ -3,10 +3,10 @@
 
     python -m benchmarks.merge_runs OUT.json IN.json [IN.json ...] [--title "..."]
 
-A (label, seed) in several inputs is taken from the last. ``OUT.json``'s
+A (label, seed) in several inputs is taken from the last. A new ``OUT.json``'s
 ``environment`` is the first input's, with ``processes``: how many files (each
-one process) the runs came from. Where ``OUT.json`` exists its runs are kept
-unless an input has the same (label, seed).
+one process) the runs came from. Where ``OUT.json`` exists, its environment
+stays and its runs are kept unless an input has the same (label, seed).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ def merge(paths: list[Path], into: Path | None = None) -> dict:
         for r in rec["runs"]:
             runs[(r["label"], r["seed"])] = r
     merged = sorted(runs.values(), key=lambda r: (r["label"], r["seed"]))
-    env = dict(records[0]["environment"], processes=len(records))
+    env = base["environment"] if base else dict(records[0]["environment"], processes=len(records))
     return {"environment": env, "summary": summarize(merged), "runs": merged}
 
 

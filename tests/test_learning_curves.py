@@ -217,5 +217,8 @@ def test_results_of_one_process_per_seed_merge_into_one_file(tmp_path):
     assert [(r["label"], r["seed"]) for r in merged["runs"]] == [("a", 0), ("a", 1), ("old", 0)]
     assert [r["steps_to_90"] for r in merged["runs"][:2]] == [200, 200]  # seed 0 from the last file, seed 1 replaced
     assert merged["summary"]["a"]["seeds"] == [0, 1] and merged["summary"]["old"]["not_reached"] == 1
-    assert merged["environment"]["processes"] == 3
+    assert merged["environment"] == {"device": "cpu:cpu", "cpu_count": 16}  # the existing file's
     assert (tmp_path / "merged.png").exists()
+    fresh = tmp_path / "fresh.json"
+    assert main([str(fresh), a0, a1]) == 0
+    assert json.loads(fresh.read_text())["environment"]["processes"] == 2

@@ -90,6 +90,7 @@ case "$1" in
     # once it trains, and load that program instead of compiling it again.
     # Every process stops by SEEDS_WALL seconds from the start (its results are saved at every evaluation).
     export QPJAX_CACHE_DIR=/tmp/seeds/cache JAX_PLATFORMS=cpu XLA_FLAGS="--xla_cpu_multi_thread_eigen=false"
+    mkdir -p /tmp/seeds
     deadline=$((SECONDS + ${SEEDS_WALL:-520}))
     train() {  # train SPEC SEED
       IFS=: read -r n iterations tag lr noise <<< "$1"
@@ -98,7 +99,7 @@ case "$1" in
         --name arm3-host --num-envs "$n" --horizon 25 --iterations "$iterations" --learning-rate-decay linear \
         --num-evals 21 --tag "$tag" ${lr:+--learning-rate "$lr"} ${noise:+--action-noise "$noise"} --seeds "$2" \
         --out "/tmp/seeds/$tag-$2" \
-        > "$out/seeds_$tag-$2.txt" 2>&1 &
+        > "/tmp/seeds/log_$tag-$2.txt" 2>&1 &
     }
     runs=${SEED_RUNS:-8:1000:8envs-decay}
     seeds=(${SEEDS:-0 1 2 3 4})
@@ -108,7 +109,7 @@ case "$1" in
       ready=1
       for spec in $runs; do
         IFS=: read -r _ _ tag _ _ <<< "$spec"
-        grep -Eq " [1-9][0-9]*/[0-9]+ \[" "$out/seeds_$tag-${seeds[0]}.txt" 2>/dev/null || ready=0
+        grep -Eq " [1-9][0-9]*/[0-9]+ \[" "/tmp/seeds/log_$tag-${seeds[0]}.txt" 2>/dev/null || ready=0
       done
       [ "$ready" = 1 ] && break
     done
@@ -116,6 +117,8 @@ case "$1" in
     wait
     python3 -m benchmarks.merge_runs "$out/shac_arm3-host_cpu.json" /tmp/seeds/*/shac_arm3-host_cpu.json \
       --title "SHAC through the QP layer, arm3, one process per seed (host CPU)" 2>&1 | tee -a "$log"
+    # few files in $OUT (the device returns a limited number): the logs and per-seed results in one tarball
+    tar czf "$out/seeds_runs.tgz" /tmp/seeds/log_*.txt /tmp/seeds/*/shac_arm3-host_cpu.json 2>/dev/null
     ;;
   *) echo "usage: $0 profile|bench|minkwarp|ppo|shac|envs|compile|kernel|seeds" >&2; exit 2 ;;
 esac
