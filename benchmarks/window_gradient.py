@@ -44,7 +44,7 @@ WINDOWS = (5, 10, 25, 50, 100)
 
 
 def rollout_gradients(env, states, actions, weights, margin: float):
-    """Per env: ``(g (H, a), near (H,), rewards (H,))``: ``g_t = ∂(Σ_t w_t r_t)/∂a_t``
+    """Per env: ``(g (H, a), near (H,))``: ``g_t = ∂(Σ_t w_t r_t)/∂a_t``
     for the held ``actions (a,)`` plus a zero perturbation at every step, and
     whether a joint is within ``margin`` of its range after step ``t``."""
     task = env.task_env
@@ -56,15 +56,14 @@ def rollout_gradients(env, states, actions, weights, margin: float):
             s = env.step(s, action + d)
             q = s.pipeline_state.qpos
             gap = jnp.min(jnp.where(task.limited, jnp.minimum(q - task.q_low, task.q_high - q), jnp.inf))
-            return s, (w * s.reward, gap < margin, s.reward)
+            return s, (w * s.reward, gap < margin)
 
-        _, (wr, near, r) = jax.lax.scan(body, s0, (delta, weights))
-        return jnp.sum(wr), (near, r)
+        _, (wr, near) = jax.lax.scan(body, s0, (delta, weights))
+        return jnp.sum(wr), near
 
     def one(s0, action):
         delta = jnp.zeros((H, action.shape[0]), action.dtype)
-        g, (near, r) = jax.grad(window_return, has_aux=True)(delta, s0, action)
-        return g, near, r
+        return jax.grad(window_return, has_aux=True)(delta, s0, action)
 
     return jax.vmap(one)(states, actions)
 
@@ -129,7 +128,7 @@ def main(argv=None) -> int:
     g_of_h, near = {}, None
     for H in windows:
         w = jnp.where(jnp.arange(args.horizon) < H, args.gamma ** jnp.arange(args.horizon), 0.0).astype(jnp.float32)
-        g, nr, _ = grads(env, states, actions, w, args.margin)
+        g, nr = grads(env, states, actions, w, args.margin)
         g_of_h[H] = np.asarray(g)[:, :H]
         near = np.asarray(nr)
         print(f"H={H}: median |∂R/∂a| {np.median(np.linalg.norm(g_of_h[H].reshape(args.envs, -1), axis=1)):.3g}")

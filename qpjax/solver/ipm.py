@@ -127,8 +127,8 @@ def _start(G: jax.Array, h: jax.Array, h_c: jax.Array, x: jax.Array) -> IPMState
     return IPMState(x, _keep_positive(s), _keep_positive(z))
 
 
-def _step(Q, q, G, h, h_c, state: IPMState, start: jax.Array | bool = False) -> IPMState:
-    """One predictor-corrector step from ``state``; with ``start`` (traced), from
+def _step(Q, q, G, h, h_c, state: IPMState, start: jax.Array) -> IPMState:
+    """One predictor-corrector step from ``state``; where ``start`` (traced), from
     the placeholder ``x = 0, s = z = 1`` instead, the start of :func:`solve`: its
     factor is then the start's ``Q + GᵀG`` (``w = 1``) and its predictor's
     right-hand side the start's ``−q + Gᵀh_c``, so that one traced factorisation
@@ -155,8 +155,6 @@ def _step(Q, q, G, h, h_c, state: IPMState, start: jax.Array | bool = False) -> 
     eta = jnp.where(mu < 1e-2, 0.99, STEP_FRACTION)  # the last steps as long as they can be
     alpha = eta * jnp.minimum(_max_step(s, ds), _max_step(z, dz))
     stepped = IPMState(x + alpha * dx, _keep_positive(s + alpha * ds), _keep_positive(z + alpha * dz))
-    if start is False:
-        return stepped
     return jax.tree.map(lambda a, b: jnp.where(start, a, b), _start(G, h, h_c, dx_a), stepped)
 
 
