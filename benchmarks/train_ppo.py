@@ -42,6 +42,9 @@ VARIANTS = {
     "auv-raw-lr": ("AUVStationKeeping", {}, {"learning_rate": 1e-3}),
     "arm-raw": ("ArmReach", {}),
     "arm-twist": ("ArmReachTwist", {}),
+    # ... with the near-target reward bonus (ArmReach's precision_bonus; arm3's best reward)
+    "arm-raw-bonus": ("ArmReach", {"precision_bonus": 1.0}),
+    "arm-twist-bonus": ("ArmReachTwist", {"precision_bonus": 1.0}),
     # the 3-joint arm reaching positions: the CPU-sized arm comparison
     "arm3-raw": ("ArmReach", {"robot": "arm3"}),
     "arm3-twist": ("ArmReachTwist", {"robot": "arm3"}),
@@ -56,6 +59,7 @@ VARIANTS = {
     "scene-twist": ("ArmReachTwist", {"robot": "arm3_scene"}),
     # reverse mode through the physics (no MJX constraint solver): for benchmarks.train_apg
     "arm-twist-diff": ("ArmReachTwist", {"differentiable": True}),
+    "arm-twist-diff-bonus": ("ArmReachTwist", {"differentiable": True, "precision_bonus": 1.0}),
     "arm3-twist-diff": ("ArmReachTwist", {"robot": "arm3", "differentiable": True}),
     # ... with the precision bonus (PPO's best arm3 reward, arm3-twist-bonus)
     "arm3-twist-diff-bonus": ("ArmReachTwist", {"robot": "arm3", "differentiable": True, "precision_bonus": 1.0}),

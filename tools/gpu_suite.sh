@@ -13,6 +13,9 @@
 #   tools/gpu_suite.sh compile    # compile and run time of the 1- to 3-level Panda controllers beside mjx.step, batch 16384
 #   tools/gpu_suite.sh kernel     # the Pallas level kernel beside the XLA path (controllers, mjx.step, grad,
 #                                 # batches 1024 ... 262144), then both paths' kernel profiles at 16384
+#   tools/gpu_suite.sh panda      # the full-config Panda reach with the precision bonus, three processes on
+#                                 # the one GPU at once: PPO through the layer, PPO from raw torques, SHAC
+#                                 # through the layer (exploration noise); logs and results in $OUT
 #   tools/gpu_suite.sh seeds      # SHAC on arm3 on the host's CPU cores (not the GPU): one process per
 #                                 # (setting, seed); merged into shac_arm3-host_cpu.{json,png}
 #
@@ -83,6 +86,26 @@ case "$1" in
         --out benchmarks/results
     done
     ;;
+  panda)
+    # Each process its share of the GPU's memory; compiling (most of the first minutes) is the host's, on
+    # 16 cores. Env steps to 90 % do not depend on the sharing; wall times do (all three share the card).
+    export XLA_PYTHON_CLIENT_MEM_FRACTION=0.3 QPJAX_CACHE_DIR=${QPJAX_CACHE_DIR:-$PWD/.jaxcache}
+    limit=${PANDA_LIMIT:-540}
+    bg() {  # bg NAME CMD...: one process under the part's limit, its own log
+      local name=$1; shift
+      echo "== $name: $* (limit ${limit} s) $(date +%T)" | tee -a "$log"
+      timeout "$limit" "$@" > "$out/log_panda_$name.txt" 2>&1 &
+    }
+    bg ppo-layer python3 -m benchmarks ppo --variants arm-twist-bonus --name arm-bonus --config full \
+      --out benchmarks/results --seeds 0 --timesteps "${PANDA_TIMESTEPS:-6000000}"
+    bg ppo-raw python3 -m benchmarks ppo --variants arm-raw-bonus --name arm-raw-bonus --config full \
+      --out benchmarks/results --seeds 0 --timesteps "${PANDA_TIMESTEPS:-6000000}"
+    bg shac python3 -m benchmarks apg --trainer shac --variant arm-twist-diff-bonus --name arm-bonus --num-envs 64 \
+      --horizon 25 --iterations 600 --learning-rate-decay linear --action-noise 0.2 --num-evals 21 \
+      --tag 64envs-decay-noise --out benchmarks/results
+    wait
+    echo "== panda done $(date +%T)" | tee -a "$log"
+    ;;
   seeds)
     # SEED_RUNS: num_envs:iterations:tag[:actor learning rate[:action noise σ]], horizon 25, rates decaying
     # linearly (an empty field: the trainer's default). The first
@@ -120,7 +143,7 @@ case "$1" in
     # few files in $OUT (the device returns a limited number): the logs and per-seed results in one tarball
     tar czf "$out/seeds_runs.tgz" /tmp/seeds/log_*.txt /tmp/seeds/*/shac_arm3-host_cpu.json 2>/dev/null
     ;;
-  *) echo "usage: $0 profile|bench|minkwarp|ppo|shac|envs|compile|kernel|seeds" >&2; exit 2 ;;
+  *) echo "usage: $0 profile|bench|minkwarp|ppo|shac|panda|envs|compile|kernel|seeds" >&2; exit 2 ;;
 esac
 tar czf "$out/results_$1.tgz" benchmarks/results/*gpu* 2>/dev/null
 ls -la "$out"
