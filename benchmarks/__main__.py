@@ -73,6 +73,11 @@ SUITES = {
         "window_gradient",
         "the return's gradient along a first-order trainer's window on the arm: spikes, joint ranges",
     ),
+    "torque-excess": (
+        "benchmarks.torque_excess",
+        "torque_excess",
+        "how far the twist layer's float32 torques go past the motors' ranges, against the status tolerance",
+    ),
     "plot": ("benchmarks.plot", "peers", "log-log plots of the peers results"),
 }
 

@@ -41,3 +41,29 @@ def test_unknown_suite_and_form_are_named(capsys):
     assert "unknown suite 'nope'" in err and "peers" in err
     with pytest.raises(ConfigurationError, match="2L-torque"):
         scenarios.panda_controller("4L")
+
+
+def test_torque_excess_counts_steps_past_a_range_by_their_largest_joint():
+    """Two joints of range [−1, 1] (span 2), three steps of two envs: the excess
+    is the largest over the joints, as a fraction of the span; 1e-6 of it is the
+    counters' slack (``qpjax.envs.common.saturated``)."""
+    import numpy as np
+
+    from benchmarks.torque_excess import excess_row
+
+    low, high = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+    tau = np.array(
+        [
+            [[0.5, 1.0], [1.0 + 1e-6, 0.0]],  # at the limit; past it by 5e-7 of the span: not counted
+            [[1.002, -1.01], [0.0, 0.0]],  # past by 1e-3 and 5e-3 of the span: 5e-3 on joint 1
+            [[0.0, 0.0], [-1.0 - 4e-4, 0.0]],  # past by 2e-4 on joint 0
+        ]
+    )
+    status = np.array([[0, 0], [1, 0], [0, 2]])
+    row = excess_row("test", tau, status, low, high)
+    assert (row["steps"], row["past_steps"]) == (6, 2)
+    assert row["past_statuses"] == {1: 1, 2: 1}
+    assert row["past_joint"] == [1, 1]
+    np.testing.assert_allclose(row["q1"], 5e-3)
+    np.testing.assert_allclose(row["q0.5"], (5e-3 + 2e-4) / 2)
+    assert row["statuses"] == {0: 4, 1: 1, 2: 1}

@@ -337,6 +337,7 @@ def test_bad_pairs_are_refused_early():
         distance.least_distance(planes, [(0, 1)])
 
 
+@pytest.mark.slow  # a controller of its own; the hierarchy's bad numbers are in the fast tier
 def test_bad_numbers_give_a_status_and_a_safe_command():
     """NaN margins, an arm deep inside the ball (rows that no velocity within the
     limits meets) and a NaN state: finite commands, never a ``SOLUTION_FOUND``

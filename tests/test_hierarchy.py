@@ -158,8 +158,12 @@ def test_nan_target_never_gives_nan(dtype, where):
     expected = {"level0": 0, "level1": 1, "constraint": 0}[where]
     assert int(sol.num_levels_solved) == expected
     # gradients stay finite too
-    g = jax.jit(jax.grad(lambda lv: jnp.sum(qpjax.solve_hierarchy(lv, ineq, options=OPTIONS["nullspace"]).x)))(levels)
+    g = _sum_x_grad(levels, ineq)
     assert all(np.all(np.isfinite(np.asarray(a))) for a in jax.tree.leaves(g))
+
+
+# one compile per dtype for the three NaN positions (same shapes)
+_sum_x_grad = jax.jit(jax.grad(lambda lv, iq: jnp.sum(qpjax.solve_hierarchy(lv, iq, options=OPTIONS["nullspace"]).x)))
 
 
 # --- weights and levels --------------------------------------------------------------
@@ -468,7 +472,7 @@ def _hand_case(name, dtype):
     return levels, [box, qpjax.Inequality(c([[-1, 0.0]]), c([-0.5]))]
 
 
-@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("dtype", [np.float32, pytest.param(np.float64, marks=pytest.mark.slow)])
 @pytest.mark.parametrize("case", ["a", "b"])
 def test_a_row_active_above_does_not_bind_a_level_that_may_leave_it(case, dtype):
     """Against the textbook reference given the solution qpjax handed level 1

@@ -276,7 +276,7 @@ TREE = """
         (None, ("tcp",)),
         (CHAINS, ("tip",)),
         (TREE, ("tip",)),
-        (BRANCHED, ("left",)),
+        pytest.param(BRANCHED, ("left",), marks=pytest.mark.slow),  # MJX's stages: the longest compile here
     ],
     ids=["panda", "multi-joint-bodies", "branches-and-a-free-body", "free-base"],
 )

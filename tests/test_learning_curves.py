@@ -102,6 +102,7 @@ def test_a_run_tag_is_one_argument_with_or_without_its_dash():
     assert train_apg.run_label("apg", "auv-twist") == "apg-auv-twist"
 
 
+@pytest.mark.slow  # a new process importing brax
 def test_importing_the_brax_wrappers_patches_nothing(python_process):
     """``ensure_brax_compat`` is called by the trainer, not at import; once called,
     ``jax.device_put_replicated`` gives a stacked copy per device."""

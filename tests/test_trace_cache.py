@@ -132,6 +132,7 @@ print("traced" if traced else "loaded")
 """
 
 
+@pytest.mark.slow  # two new processes
 def test_a_new_process_loads_and_runs_a_linear_algebra_program(tmp_path):
     """The warm path as a user meets it: a second process finds the program of
     the same arguments (an ``mjx.Data`` among them, whose tree prints object
