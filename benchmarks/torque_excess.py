@@ -12,8 +12,8 @@ Each of ``--envs`` arms runs ``--steps`` control steps of
 (twists that drive the torques to their limits at most steps). Every step
 records the layer's torque and status. Reported per robot:
 
-* the steps with a torque past the range by more than 1e-6 of it (what the
-  training runs count), and their statuses;
+* the steps with a torque past the range by more than ``SATURATION_SLACK``
+  (1e-6) of it (what the training runs count), and their statuses;
 * the quantiles of the largest excess over a step's joints (as a fraction of
   the range) among those steps, and the joint it falls on;
 * the share of steps where some torque is within 1e-3 of the range of a limit
@@ -36,6 +36,8 @@ import numpy as np
 import qpjax  # noqa: F401  (XLA flags before jax starts)
 from benchmarks.common import environment, markdown_table, save
 from qpjax import envs
+from qpjax.envs.common import SATURATION_SLACK
+from qpjax.solver.options import SolverOptions
 
 QUANTILES = (0.5, 0.9, 0.99, 1.0)
 
@@ -58,18 +60,20 @@ def rollout(env, envs_n: int, steps: int, seed: int):
         taus.append(np.asarray(tau))
         statuses.append(np.asarray(status))
     low, high = (np.asarray(a, np.float64) for a in env.task_env.torque_range)
-    return np.stack(taus).astype(np.float64), np.stack(statuses), low, high
+    return np.stack(taus), np.stack(statuses), low, high
 
 
 def excess_row(robot: str, tau, status, low, high) -> dict:
-    """The row of one robot (module docstring)."""
+    """The row of one robot (module docstring); the excess in float64 whatever ``tau``'s dtype."""
+    dtype = str(np.asarray(tau).dtype)
+    tau = np.asarray(tau, np.float64)
     span = high - low
     excess = np.maximum(tau - high, low - tau) / span  # (T, B, n): > 0 beyond the range
     worst = excess.max(axis=-1)
-    past = worst > 1e-6
+    past = worst > SATURATION_SLACK
     row = {
         "robot": robot,
-        "dtype": str(tau.dtype),
+        "dtype": dtype,
         "steps": int(past.size),
         "past_steps": int(past.sum()),
         "past_share": float(past.mean()),
@@ -103,8 +107,9 @@ def main(argv=None) -> int:
         f"{env_info['device']}, {env_info['date']}; `python -m benchmarks torque-excess "
         f"{' '.join(argv if argv is not None else sys.argv[1:])}`. {args.envs} arms × {args.steps} control "
         "steps of uniformly random twist actions. A step is *past* where a torque exceeds its range by more "
-        "than 1e-6 of it (the training runs' `saturation`); the excess is the largest over the joints, as a "
-        "fraction of the range. The solver's float32 `status_tolerance` is 2e-3.",
+        f"than {SATURATION_SLACK:g} of it (the training runs' `saturation`); the excess is the largest over "
+        "the joints, as a fraction of the range. The solver's float32 `status_tolerance` is "
+        f"{SolverOptions.DEFAULTS['status_tolerance'][1]:g}.",
         "",
     ]
     lines += markdown_table(

@@ -85,10 +85,14 @@ def violation_metrics(metrics: dict) -> dict:
     return {k: metrics[k] for k in VIOLATIONS if k in metrics}
 
 
+# a command past its range by more than this fraction of it counts as saturated
+SATURATION_SLACK = 1e-6
+
+
 def saturated(command, low, high):
     """1.0 where some entry of ``command`` lies beyond ``[low, high]`` by more than
-    1e-6 of the range (MuJoCo clamps it), else 0.0."""
-    slack = 1e-6 * (high - low)
+    :data:`SATURATION_SLACK` of the range (MuJoCo clamps it), else 0.0."""
+    slack = SATURATION_SLACK * (high - low)
     return jnp.any((command < low - slack) | (command > high + slack)).astype(command.dtype)
 
 

@@ -140,6 +140,10 @@ def test_level_local_constraint_makes_level_2_infeasible(method, seed):
         np.testing.assert_allclose(t.A @ np.asarray(sol.x), t.A @ ref_xs[1], atol=1e-5)
 
 
+# one compile per dtype for the three NaN positions (same shapes)
+_sum_x_grad = jax.jit(jax.grad(lambda lv, iq: jnp.sum(qpjax.solve_hierarchy(lv, iq, options=OPTIONS["nullspace"]).x)))
+
+
 @pytest.mark.parametrize("dtype", [pytest.param(np.float64, marks=pytest.mark.slow), np.float32])  # RL runs in float32
 @pytest.mark.parametrize("where", ["level0", "level1", "constraint"])
 def test_nan_target_never_gives_nan(dtype, where):
@@ -160,10 +164,6 @@ def test_nan_target_never_gives_nan(dtype, where):
     # gradients stay finite too
     g = _sum_x_grad(levels, ineq)
     assert all(np.all(np.isfinite(np.asarray(a))) for a in jax.tree.leaves(g))
-
-
-# one compile per dtype for the three NaN positions (same shapes)
-_sum_x_grad = jax.jit(jax.grad(lambda lv, iq: jnp.sum(qpjax.solve_hierarchy(lv, iq, options=OPTIONS["nullspace"]).x)))
 
 
 # --- weights and levels --------------------------------------------------------------
