@@ -18,6 +18,8 @@
 #                                 # through the layer (exploration noise); logs and results in $OUT
 #   tools/gpu_suite.sh seeds      # SHAC on arm3 on the host's CPU cores (not the GPU): one process per
 #                                 # (setting, seed); merged into shac_arm3-host_cpu.{json,png}
+#   tools/gpu_suite.sh panda-seeds  # SHAC on the full-config Panda reach (precision bonus) on the GPU, one
+#                                 # process per (setting, seed); merged into shac_arm-bonus_gpu.{json,png}
 #
 # The GPU machine has no network: tools/pack_gpu_site.sh packs what the
 # runs need into .gsite/ (carry it; the script's header has the unpack line).
@@ -106,44 +108,57 @@ case "$1" in
     wait
     echo "== panda done $(date +%T)" | tee -a "$log"
     ;;
-  seeds)
+  seeds|panda-seeds)
+    # SHAC, one process per (setting, seed). seeds: arm3 on the host's CPU cores (not the GPU), merged into
+    # shac_arm3-host_cpu.{json,png}; panda-seeds: the full-config Panda reach with the precision bonus on the
+    # GPU (processes sharing it), merged into shac_arm-bonus_gpu.{json,png}.
     # SEED_RUNS: num_envs:iterations:tag[:actor learning rate[:action noise σ]], horizon 25, rates decaying
     # linearly (an empty field: the trainer's default). The first
     # seed of each setting compiles (its program goes to the shared persistent cache); the other seeds start
     # once it trains, and load that program instead of compiling it again.
     # Every process stops by SEEDS_WALL seconds from the start (its results are saved at every evaluation).
-    export QPJAX_CACHE_DIR=/tmp/seeds/cache JAX_PLATFORMS=cpu XLA_FLAGS="--xla_cpu_multi_thread_eigen=false"
     mkdir -p /tmp/seeds
+    rm -rf /tmp/seeds/*-*/ /tmp/seeds/log_*  # an earlier call's runs (its compiled programs stay)
+    export QPJAX_CACHE_DIR=/tmp/seeds/cache
+    if [ "$1" = seeds ]; then
+      export JAX_PLATFORMS=cpu XLA_FLAGS="--xla_cpu_multi_thread_eigen=false"
+      variant=arm3-twist-diff-bonus name=arm3-host platform=cpu runs=${SEED_RUNS:-8:1000:8envs-decay}
+    else
+      export XLA_PYTHON_CLIENT_MEM_FRACTION=${MEM_FRACTION:-0.15}
+      variant=arm-twist-diff-bonus name=arm-bonus platform=gpu runs=${SEED_RUNS:-64:600:64envs-decay-noise::0.2}
+    fi
     deadline=$((SECONDS + ${SEEDS_WALL:-520}))
     train() {  # train SPEC SEED
       IFS=: read -r n iterations tag lr noise <<< "$1"
-      echo "== shac arm3 $tag seed $2 $(date +%T)" | tee -a "$log"
-      timeout "$((deadline - SECONDS))" python3 -m benchmarks apg --trainer shac --variant arm3-twist-diff-bonus \
-        --name arm3-host --num-envs "$n" --horizon 25 --iterations "$iterations" --learning-rate-decay linear \
+      echo "== shac $name $tag seed $2 $(date +%T)" | tee -a "$log"
+      timeout "$((deadline - SECONDS))" python3 -m benchmarks apg --trainer shac --variant "$variant" \
+        --name "$name" --num-envs "$n" --horizon 25 --iterations "$iterations" --learning-rate-decay linear \
         --num-evals 21 --tag "$tag" ${lr:+--learning-rate "$lr"} ${noise:+--action-noise "$noise"} --seeds "$2" \
         --out "/tmp/seeds/$tag-$2" \
         > "/tmp/seeds/log_$tag-$2.txt" 2>&1 &
     }
-    runs=${SEED_RUNS:-8:1000:8envs-decay}
     seeds=(${SEEDS:-0 1 2 3 4})
     for spec in $runs; do train "$spec" "${seeds[0]}"; done
-    for _ in $(seq 60); do  # until every first seed has trained to its second evaluation (at most 5 minutes)
+    started=""
+    for _ in $(seq 80); do  # each setting's other seeds once its first has trained to its second evaluation
       sleep 5
-      ready=1
       for spec in $runs; do
         IFS=: read -r _ _ tag _ _ <<< "$spec"
-        grep -Eq " [1-9][0-9]*/[0-9]+ \[" "/tmp/seeds/log_$tag-${seeds[0]}.txt" 2>/dev/null || ready=0
+        case " $started " in *" $tag "*) continue ;; esac
+        if grep -Eq " [1-9][0-9]*/[0-9]+ \[" "/tmp/seeds/log_$tag-${seeds[0]}.txt" 2>/dev/null; then
+          for seed in "${seeds[@]:1}"; do train "$spec" "$seed"; done
+          started="$started $tag"
+        fi
       done
-      [ "$ready" = 1 ] && break
+      [ "$(echo $started | wc -w)" = "$(echo $runs | wc -w)" ] && break
     done
-    for spec in $runs; do for seed in "${seeds[@]:1}"; do train "$spec" "$seed"; done; done
     wait
-    python3 -m benchmarks.merge_runs "$out/shac_arm3-host_cpu.json" /tmp/seeds/*/shac_arm3-host_cpu.json \
-      --title "SHAC through the QP layer, arm3, one process per seed (host CPU)" 2>&1 | tee -a "$log"
+    python3 -m benchmarks.merge_runs "$out/shac_${name}_$platform.json" /tmp/seeds/*/shac_${name}_$platform.json \
+      --title "SHAC through the QP layer, $name, one process per seed ($platform)" 2>&1 | tee -a "$log"
     # few files in $OUT (the device returns a limited number): the logs and per-seed results in one tarball
-    tar czf "$out/seeds_runs.tgz" /tmp/seeds/log_*.txt /tmp/seeds/*/shac_arm3-host_cpu.json 2>/dev/null
+    tar czf "$out/seeds_runs.tgz" /tmp/seeds/log_*.txt /tmp/seeds/*/shac_${name}_$platform.json 2>/dev/null
     ;;
-  *) echo "usage: $0 profile|bench|minkwarp|ppo|shac|panda|envs|compile|kernel|seeds" >&2; exit 2 ;;
+  *) echo "usage: $0 profile|bench|minkwarp|ppo|shac|panda|envs|compile|kernel|seeds|panda-seeds" >&2; exit 2 ;;
 esac
 tar czf "$out/results_$1.tgz" benchmarks/results/*gpu* 2>/dev/null
 ls -la "$out"
