@@ -163,6 +163,33 @@ def test_saturation_priorities_underwater(rov):
     assert int(bad.status) == qpjax.Status.PARTIAL_SOLUTION_FOUND and np.all(np.isfinite(bad.thrust))
 
 
+@pytest.mark.slow
+def test_random_rov_allocations_are_solved_and_optimal():
+    """The ROV allocation of ``qpjax.scenarios`` (depth, roll and pitch > body
+    velocity, thrust limits, float32) on 256 random states: every one solved,
+    every level at the float64 textbook optimum given the level above. Level 0
+    meets its wrench exactly (cost 0 in N²) with 5 of 8 thrust directions free
+    inside their limits; the certificate once held 8 of these 256 back
+    (``NO_SOLUTION``) for the rounding of the gradient across the box."""
+    from qpjax import scenarios
+
+    _, c = scenarios.rov_controller()
+    B = 256
+    params, data = scenarios.rov_inputs(c, B)
+    hier = jax.jit(jax.vmap(c.hierarchy))(params, data)
+    cmd = jax.jit(jax.vmap(c.solve))(params, data)
+    assert np.all(np.asarray(cmd.status) == qpjax.Status.SOLUTION_FOUND), np.unique(cmd.status, return_counts=True)
+    for i in range(B):
+        h = jax.tree.map(lambda a: np.asarray(a[i], np.float64), hier)
+        levels = [[qpjax.LeastSquares(t.A, t.b, t.weight) for t in lv] for lv in h.levels]
+        ineq = [qpjax.Inequality(t.G, t.h) for t in h.inequalities]
+        ref = textbook_hierarchy(levels, ineq)
+        assert all(o.feasible for o in ref), i
+        got = qpjax.level_costs(levels, np.asarray(cmd.thrust[i], np.float64))
+        for k, o in enumerate(ref):
+            assert got[k] - o.cost <= 1e-3 * (1.0 + abs(o.cost)), (i, k, got[k], o.cost)
+
+
 def _rollout(c, params, data, steps, substeps):
     mm = c.mjx_model
 

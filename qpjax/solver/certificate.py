@@ -24,7 +24,14 @@ far optimum (which the regularised problem does not reach) is not certified.
 The push counts whatever its size where the extent is finite (a bound of
 ``1e12`` is a bound; ``inf`` is none), and above its rounding (10 eps of its
 terms) where the coordinate has no bound: its rounding cannot be told from a
-push there, and no bound could be certified otherwise. The bound is taken at ``z`` and at ``z`` on its active rows only
+push there, and no bound could be certified otherwise. Toward a finite bound,
+the part of the push within that rounding ``ρ_j``, ``Σ_j min(|v_j|, ρ_j) e_j``, is
+left out where it is below the rounding of the cost itself, 10 eps of
+``|qᵀw| + |wᵀQ₀w|``: a task of large data whose optimum costs about 0 (an
+allocation that meets its wrench exactly, 5 of 8 thrust directions free
+within their limits) is otherwise held back by the rounding of its gradient
+across the box, and a far bound still counts (its rounding times the extent
+is above the cost's). The bound is taken at ``z`` and at ``z`` on its active rows only
 (an interior point's duals on rows far from their bounds add
 ``z_i (h_i − G_i w)`` though they hardly move ``w``); the smaller is kept.
 """
@@ -70,16 +77,21 @@ def gap_bound(
     Q0 = Q - R
     eps = 10 * jnp.finfo(w.dtype).eps
     cost_scale = 1.0 + mv(jnp.abs(Q0), jnp.abs(w)) + jnp.abs(q)
+    cost_rounding = eps * (jnp.abs(vv(q, w)) + jnp.abs(vv(w, mv(Q0, w))))
 
     def bound(z):
         r = mv(Q0, w) + q + mtv(G, z)
         y = linalg.cho_solve(L, r)
         v = mv(R, y)
         extent = jnp.where(v > 0, down, up)
+        rounding = eps * (cost_scale + mtv(jnp.abs(G), jnp.abs(z)))
         # a coordinate without any bound: a push below rounding counts as none
-        counted = jnp.isfinite(extent) | (jnp.abs(v) > eps * (cost_scale + mtv(jnp.abs(G), jnp.abs(z))))
+        counted = jnp.isfinite(extent) | (jnp.abs(v) > rounding)
         push = jnp.where(counted, jnp.abs(v) * extent, 0.0)
-        return vv(z, s) + 0.5 * vv(y, mv(Q0, y)) + jnp.sum(push)
+        # toward a finite bound: the push within rounding, where the cost's own rounding covers it
+        within = jnp.sum(jnp.where(jnp.isfinite(extent), jnp.minimum(jnp.abs(v), rounding) * extent, 0.0))
+        within = jnp.where(within <= cost_rounding, within, 0.0)
+        return vv(z, s) + 0.5 * vv(y, mv(Q0, y)) + jnp.sum(push) - within
 
     z = jnp.maximum(z, 0.0)
     # both multiplier sets in one traced bound (its solve batched over the two)
